@@ -1,0 +1,3 @@
+fn main() {
+    println!("culdesac {}", env!("CARGO_PKG_VERSION"));
+}
