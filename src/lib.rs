@@ -1,2 +1,19 @@
-//! culdesac: a deterministic simulator of a Pioneer P3-DX and the genetic-fuzzy
-//! way-finding navigator of Motlagh et al., with GA tuning and an HTTP service.
+//! culdesac: a deterministic simulator of a Pioneer P3-DX and the
+//! genetic-fuzzy way-finding navigator of Motlagh, Tang, Ismail and Samin,
+//! with GA tuning, baselines and an HTTP service.
+//!
+//! The crate is a pure, synchronous core — [`geometry`], [`world`],
+//! [`robot`], [`scenario`], [`fuzzy`], [`nav`], [`sim`], [`builtin`] — with
+//! adapters around it. The core does no I/O, reads no clock and uses no
+//! global randomness; see `ARCHITECTURE.md` for the invariants.
+
+pub mod builtin;
+pub mod fuzzy;
+pub mod geometry;
+pub mod nav;
+pub mod render;
+pub mod robot;
+pub mod scenario;
+pub mod sim;
+pub mod validation;
+pub mod world;

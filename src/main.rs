@@ -1,3 +1,7 @@
-fn main() {
-    println!("culdesac {}", env!("CARGO_PKG_VERSION"));
+//! The `culdesac` binary; everything lives in the library and `cli`.
+
+mod cli;
+
+fn main() -> std::process::ExitCode {
+    cli::main()
 }

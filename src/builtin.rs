@@ -1,0 +1,138 @@
+//! The paper's worlds (ALGORITHM.md §6), as built-in named scenarios.
+//!
+//! | name | figure | what it tests |
+//! |---|---|---|
+//! | `open` | — | sanity: no obstacle |
+//! | `corner` | corner | a concave corner facing the robot, the goal behind its vertex |
+//! | `u` | Fig. 7a | a U cul-de-sac open toward the robot |
+//! | `loop` | Fig. 1a | a box around the start with one 1 m opening (point C) |
+//! | `recursive-u` | Fig. 1b | a U inside a U: where local target switching fails |
+//! | `snail` | Fig. 2 | the Pledge G-trap: the start inside, the exit behind a full turn |
+//! | `dead-end` | Fig. 6 | a barrier with a gap, then a pocket open away from the goal |
+//! | `convex-concave` | Fig. 7b | a convex box and a concave U on one path |
+//! | `long-wall` | Fig. 7c | an 8 m wall across the start–goal line, off centre |
+//!
+//! Walls are thin segments except the convex box, which is a polygon.
+
+use crate::geometry::deg;
+use crate::scenario::{GoalSpec, ScenarioSpec, StartSpec};
+use crate::world::{ObstacleSpec, WorldSpec};
+
+/// The names of the built-in scenarios, in the paper's order.
+pub const NAMES: [&str; 9] = [
+    "open",
+    "corner",
+    "u",
+    "loop",
+    "recursive-u",
+    "snail",
+    "dead-end",
+    "convex-concave",
+    "long-wall",
+];
+
+fn seg(a: [f64; 2], b: [f64; 2]) -> ObstacleSpec {
+    ObstacleSpec::Segment { from: a, to: b }
+}
+
+fn chain(points: &[[f64; 2]]) -> Vec<ObstacleSpec> {
+    points.windows(2).map(|w| seg(w[0], w[1])).collect()
+}
+
+fn scenario(name: &str, obstacles: Vec<ObstacleSpec>, start: [f64; 3], goal: [f64; 2]) -> ScenarioSpec {
+    ScenarioSpec {
+        name: Some(name.to_string()),
+        world: WorldSpec { obstacles, grid: None },
+        start: StartSpec {
+            x: start[0],
+            y: start[1],
+            theta: deg(start[2]),
+        },
+        goal: GoalSpec { x: goal[0], y: goal[1] },
+        goal_tolerance: None,
+        robot: None,
+    }
+}
+
+/// The built-in scenario called `name`, if there is one.
+pub fn builtin(name: &str) -> Option<ScenarioSpec> {
+    Some(match name {
+        "open" => scenario("open", vec![], [0.0, 0.0, 90.0], [3.0, 4.0]),
+        "corner" => scenario(
+            "corner",
+            chain(&[[-1.5, 2.0], [0.0, 3.5], [1.5, 2.0]]),
+            [0.0, 0.0, 88.0],
+            [0.0, 5.5],
+        ),
+        "u" => scenario(
+            "u",
+            chain(&[[-1.0, 1.0], [-1.0, 3.0], [1.0, 3.0], [1.0, 1.0]]),
+            [0.0, 0.0, 88.0],
+            [0.0, 5.0],
+        ),
+        "loop" => scenario(
+            "loop",
+            [
+                chain(&[[0.75, -2.0], [-2.0, -2.0], [-2.0, 2.0], [2.0, 2.0], [2.0, -2.0], [1.75, -2.0]]),
+            ]
+            .concat(),
+            [0.0, -1.0, 88.0],
+            [0.0, 4.0],
+        ),
+        "recursive-u" => scenario(
+            "recursive-u",
+            [
+                chain(&[[-3.0, 1.0], [-3.0, 6.0], [3.0, 6.0], [3.0, 1.0]]),
+                chain(&[[-1.0, 2.5], [-1.0, 5.0], [1.0, 5.0], [1.0, 2.5]]),
+            ]
+            .concat(),
+            [0.0, 0.0, 88.0],
+            [0.0, 8.0],
+        ),
+        "snail" => scenario(
+            "snail",
+            chain(&[[2.0, 0.5], [2.0, -2.0], [-2.0, -2.0], [-2.0, 2.0], [2.0, 2.0]]),
+            [0.3, 0.0, 95.0],
+            [0.0, 5.0],
+        ),
+        "dead-end" => scenario(
+            "dead-end",
+            [
+                vec![seg([-1.0, 1.5], [2.5, 1.5]), seg([3.5, 1.5], [8.0, 1.5])],
+                chain(&[[4.5, 6.5], [9.5, 6.5], [9.5, 3.0], [4.5, 3.0]]),
+            ]
+            .concat(),
+            [0.0, 0.0, 45.0],
+            [8.0, 8.5],
+        ),
+        "convex-concave" => scenario(
+            "convex-concave",
+            [
+                vec![ObstacleSpec::Polygon {
+                    points: vec![[1.5, 1.0], [2.5, 1.0], [2.5, 2.0], [1.5, 2.0]],
+                }],
+                chain(&[[3.5, 4.5], [3.5, 6.0], [5.5, 6.0], [5.5, 4.5]]),
+            ]
+            .concat(),
+            [0.0, 0.0, 45.0],
+            [4.5, 7.5],
+        ),
+        "long-wall" => scenario("long-wall", vec![seg([-6.0, 2.0], [2.0, 2.0])], [0.0, 0.0, 90.0], [0.0, 4.5]),
+        _ => return None,
+    })
+}
+
+/// Every built-in scenario, in the paper's order.
+pub fn all() -> Vec<ScenarioSpec> {
+    NAMES.iter().map(|n| builtin(n).expect("listed")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_builtin_is_valid() {
+        for spec in super::all() {
+            spec.build().unwrap_or_else(|e| panic!("{:?}: {e}", spec.name));
+        }
+    }
+}

@@ -1,0 +1,118 @@
+//! `culdesac run`: one episode from a scenario file or a built-in world.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use culdesac::nav::{ControllerConfig, ControllerKind, ControllerSpec};
+use culdesac::scenario::ScenarioSpec;
+use culdesac::sim::{self, DEFAULT_MAX_STEPS, MAX_STEPS, Sample};
+use culdesac::validation::from_json_str;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario JSON file (the service's scenario shape).
+    #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
+    scenario: Option<PathBuf>,
+    /// Run a built-in world instead: open, corner, u, loop, recursive-u, snail, dead-end, convex-concave, long-wall.
+    #[arg(long)]
+    builtin: Option<String>,
+    /// Controller kind.
+    #[arg(long, value_parser = parse_kind, default_value = "genetic_fuzzy")]
+    controller: ControllerKind,
+    /// Controller parameters: a JSON file with the params object, or a controller
+    /// file written by `culdesac tune` (`{"kind", "params"}`).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Step limit (at most 1000000).
+    #[arg(long, default_value_t = DEFAULT_MAX_STEPS)]
+    max_steps: u64,
+    /// Write the trajectory as NDJSON (one sample per line).
+    #[arg(long)]
+    trajectory: Option<PathBuf>,
+    /// Write an SVG picture of the run.
+    #[arg(long)]
+    svg: Option<PathBuf>,
+}
+
+pub(crate) fn parse_kind(s: &str) -> Result<ControllerKind, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+        format!("unknown controller kind {s:?} (known: genetic_fuzzy, pure_fuzzy)")
+    })
+}
+
+/// Reads a scenario file or a built-in.
+pub(crate) fn load_scenario(path: Option<&PathBuf>, builtin: Option<&str>) -> Result<ScenarioSpec> {
+    if let Some(name) = builtin {
+        return culdesac::builtin::builtin(name).with_context(|| {
+            format!(
+                "no built-in scenario {name:?}; known: {}",
+                culdesac::builtin::NAMES.join(", ")
+            )
+        });
+    }
+    let path = path.expect("clap requires a scenario or --builtin");
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    from_json_str(&text).with_context(|| format!("{} is not a valid scenario", path.display()))
+}
+
+/// Reads `--params`: either a bare params object or `{"kind", "params"}`.
+pub(crate) fn load_controller(kind: ControllerKind, params: Option<&PathBuf>) -> Result<ControllerConfig> {
+    let Some(path) = params else {
+        return Ok(ControllerSpec { kind, params: None }.build()?);
+    };
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let spec = if value.get("kind").is_some() {
+        let spec: ControllerSpec = culdesac::validation::from_json_value(value)
+            .with_context(|| format!("{} is not a controller file", path.display()))?;
+        if spec.kind != kind && kind != ControllerKind::GeneticFuzzy {
+            bail!("--controller {} disagrees with the file's kind {}", kind.as_str(), spec.kind.as_str());
+        }
+        spec
+    } else {
+        ControllerSpec { kind, params: Some(value) }
+    };
+    spec.build().with_context(|| format!("invalid parameters in {}", path.display()))
+}
+
+pub fn run(args: RunArgs) -> Result<ExitCode> {
+    let spec = load_scenario(args.scenario.as_ref(), args.builtin.as_deref())?;
+    let scenario = spec.build().context("invalid scenario")?;
+    let config = load_controller(args.controller, args.params.as_ref())?;
+    if args.max_steps == 0 || args.max_steps > MAX_STEPS {
+        bail!("--max-steps must be between 1 and {MAX_STEPS}");
+    }
+    let mut controller = config.instantiate();
+    let mut samples: Vec<Sample> = Vec::new();
+    let report = sim::run_episode(&scenario, controller.as_mut(), args.seed, args.max_steps, &mut samples);
+    if let Some(path) = &args.trajectory {
+        let mut out = std::io::BufWriter::new(
+            std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
+        );
+        for s in &samples {
+            serde_json::to_writer(&mut out, s)?;
+            out.write_all(b"\n")?;
+        }
+        out.flush()?;
+    }
+    if let Some(path) = &args.svg {
+        let svg = culdesac::render::render_svg(&spec, &scenario, &samples, report.outcome, &report.metrics, None);
+        std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    let outcome = report.outcome.expect("nothing stops a CLI run early");
+    let json = serde_json::json!({
+        "scenario": spec.name,
+        "controller": config.kind(),
+        "seed": args.seed,
+        "outcome": outcome,
+        "metrics": report.metrics,
+    });
+    println!("{json}");
+    Ok(ExitCode::SUCCESS)
+}

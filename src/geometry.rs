@@ -1,0 +1,195 @@
+//! Plane geometry shared by the core: the math types, angle wrapping, and the
+//! three primitive queries (ray–segment, ray–circle, point–segment) that the
+//! simulator's hot loop calls millions of times a second.
+//!
+//! Conventions, once for the whole crate (REP-103): metres, seconds, radians,
+//! x forward / y left in the robot frame, counter-clockwise positive. The
+//! trigonometry goes through [`libm`] so a trajectory is the same bit for bit
+//! on every platform, not just on every thread count.
+
+pub use parry2d_f64::na;
+
+/// A point in the world frame, metres.
+pub type Point = na::Point2<f64>;
+/// A vector in the world frame, metres.
+pub type Vector = na::Vector2<f64>;
+
+/// π, re-exported so the core reads like the paper.
+pub const PI: f64 = std::f64::consts::PI;
+/// 2π.
+pub const TAU: f64 = std::f64::consts::TAU;
+
+/// Degrees to radians (for readable constants).
+#[inline]
+pub const fn deg(d: f64) -> f64 {
+    d * (PI / 180.0)
+}
+
+/// Radians to degrees (for messages and pictures).
+#[inline]
+pub fn to_deg(r: f64) -> f64 {
+    r * (180.0 / PI)
+}
+
+/// Wraps an angle to (−π, π].
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let w = a - TAU * libm::floor((a + PI) / TAU);
+    // `w` is in [−π, π); move the lower end to the upper one.
+    if w <= -PI { w + TAU } else { w }
+}
+
+/// `(sin a, cos a)` through libm, for platform-independent results.
+#[inline]
+pub fn sin_cos(a: f64) -> (f64, f64) {
+    (libm::sin(a), libm::cos(a))
+}
+
+/// `atan2(y, x)` through libm.
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    libm::atan2(y, x)
+}
+
+/// A robot pose: position and heading (radians, CCW from +x).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+    /// Heading, radians; kept wrapped to (−π, π].
+    pub theta: f64,
+}
+
+impl Pose {
+    /// The position part.
+    #[inline]
+    pub fn position(&self) -> Point {
+        Point::new(self.x, self.y)
+    }
+}
+
+/// Distance along a ray `origin + t·dir` (with `|dir| = 1`) to segment `ab`,
+/// if the ray hits it at `0 ≤ t ≤ max_t`.
+#[inline]
+pub fn ray_segment(origin: Point, dir: Vector, a: Point, b: Point, max_t: f64) -> Option<f64> {
+    let e = b - a;
+    let den = dir.x * e.y - dir.y * e.x;
+    if den.abs() < 1e-12 {
+        return None; // parallel: a grazing ray does not echo
+    }
+    let w = a - origin;
+    let t = (w.x * e.y - w.y * e.x) / den;
+    let s = (w.x * dir.y - w.y * dir.x) / den;
+    if (0.0..=max_t).contains(&t) && (0.0..=1.0).contains(&s) {
+        Some(t)
+    } else {
+        None
+    }
+}
+
+/// Distance along a ray (unit `dir`) to the circle `(c, r)`, if it hits from
+/// outside at `0 ≤ t ≤ max_t`. A ray starting inside sees the far wall.
+#[inline]
+pub fn ray_circle(origin: Point, dir: Vector, c: Point, r: f64, max_t: f64) -> Option<f64> {
+    let m = origin - c;
+    let b = m.dot(&dir);
+    let cc = m.norm_squared() - r * r;
+    if cc > 0.0 && b > 0.0 {
+        return None; // outside and pointing away
+    }
+    let disc = b * b - cc;
+    if disc < 0.0 {
+        return None;
+    }
+    let sq = disc.sqrt();
+    let t = if cc > 0.0 { -b - sq } else { -b + sq };
+    (t >= 0.0 && t <= max_t).then_some(t)
+}
+
+/// Distance from point `p` to segment `ab`.
+#[inline]
+pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {
+    let e = b - a;
+    let l2 = e.norm_squared();
+    let t = if l2 == 0.0 {
+        0.0
+    } else {
+        ((p - a).dot(&e) / l2).clamp(0.0, 1.0)
+    };
+    (p - (a + e * t)).norm()
+}
+
+/// Whether the closed segments `ab` and `cd` intersect (touching counts).
+pub fn segments_intersect(a: Point, b: Point, c: Point, d: Point) -> bool {
+    fn orient(p: Point, q: Point, r: Point) -> f64 {
+        (q.x - p.x) * (r.y - p.y) - (q.y - p.y) * (r.x - p.x)
+    }
+    fn on_segment(p: Point, q: Point, r: Point) -> bool {
+        r.x >= p.x.min(q.x) && r.x <= p.x.max(q.x) && r.y >= p.y.min(q.y) && r.y <= p.y.max(q.y)
+    }
+    let d1 = orient(c, d, a);
+    let d2 = orient(c, d, b);
+    let d3 = orient(a, b, c);
+    let d4 = orient(a, b, d);
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return true;
+    }
+    (d1 == 0.0 && on_segment(c, d, a))
+        || (d2 == 0.0 && on_segment(c, d, b))
+        || (d3 == 0.0 && on_segment(a, b, c))
+        || (d4 == 0.0 && on_segment(a, b, d))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_angle_lands_in_the_half_open_interval() {
+        for k in -5..=5 {
+            for a in [-PI, -3.0, -0.5, 0.0, 0.5, 3.0, PI] {
+                let w = wrap_angle(a + TAU * k as f64);
+                assert!(w > -PI && w <= PI, "{a} + 2π·{k} wrapped to {w}");
+                assert!((libm::sin(w) - libm::sin(a)).abs() < 1e-9);
+            }
+        }
+        assert_eq!(wrap_angle(-PI), PI);
+    }
+
+    #[test]
+    fn a_ray_hits_a_segment_in_front_and_misses_one_behind() {
+        let o = Point::new(0.0, 0.0);
+        let d = Vector::new(1.0, 0.0);
+        let hit = ray_segment(o, d, Point::new(2.0, -1.0), Point::new(2.0, 1.0), 5.0);
+        assert!((hit.unwrap() - 2.0).abs() < 1e-12);
+        assert!(ray_segment(o, d, Point::new(-2.0, -1.0), Point::new(-2.0, 1.0), 5.0).is_none());
+        assert!(ray_segment(o, d, Point::new(2.0, -1.0), Point::new(2.0, 1.0), 1.5).is_none());
+    }
+
+    #[test]
+    fn a_ray_hits_a_circle_on_its_near_side() {
+        let t = ray_circle(
+            Point::new(0.0, 0.0),
+            Vector::new(1.0, 0.0),
+            Point::new(3.0, 0.0),
+            1.0,
+            10.0,
+        );
+        assert!((t.unwrap() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn crossing_segments_intersect_and_parallel_ones_do_not() {
+        let p = Point::new;
+        assert!(segments_intersect(p(0., 0.), p(1., 1.), p(0., 1.), p(1., 0.)));
+        assert!(!segments_intersect(p(0., 0.), p(1., 0.), p(0., 1.), p(1., 1.)));
+        assert!(segments_intersect(p(0., 0.), p(1., 0.), p(1., 0.), p(2., 5.)));
+    }
+}

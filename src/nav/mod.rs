@@ -1,0 +1,240 @@
+//! Controllers: the paper's navigator, pure fuzzy control, and (later) the
+//! baselines, all behind one [`Controller`] trait so the simulator, the GA and
+//! the comparison run them the same way.
+//!
+//! This is the only module that joins the fuzzy controller to the simulated
+//! robot's observations. A controller is built fresh for every episode from a
+//! validated [`ControllerConfig`]; it owns its memory (the virtual-target
+//! state, the target-side hysteresis) and nothing else.
+
+mod genetic_fuzzy;
+mod pure_fuzzy;
+pub mod wall_follow;
+
+pub use genetic_fuzzy::{GeneticFuzzy, LeaveRule, NavigatorParams, SWITCHING_BOUNDS, SwitchingParams};
+pub use pure_fuzzy::{PureFuzzy, PureFuzzyParams};
+
+use crate::fuzzy::Grades;
+use crate::geometry::{Point, Pose};
+use crate::robot::SONAR_COUNT;
+use crate::validation::{ValidationErrors, from_json_value};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// What a controller sees each cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// Simulated time, seconds.
+    pub t: f64,
+    /// Control period, seconds.
+    pub dt: f64,
+    /// The (perfectly localised) pose.
+    pub pose: Pose,
+    /// The real target.
+    pub goal: Point,
+    /// The eight sonar ranges, metres; `f64::INFINITY` is no echo.
+    pub ranges: &'a [f64; SONAR_COUNT],
+}
+
+/// Which target the controller steers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// The actual target.
+    Real,
+    /// A virtual target (or, for baselines, a wall-follow / sub-goal phase).
+    Virtual,
+}
+
+/// The controller's internals, recorded in every trajectory sample (enough to
+/// redraw the paper's Fig. 8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Telemetry {
+    /// Obstacle grades.
+    pub grades: Grades,
+    /// Real or virtual target.
+    pub mode: Mode,
+    /// Shift sense: +1 counter-clockwise (wall on the right), −1 clockwise, 0 none.
+    pub sense: i8,
+    /// δ: virtual minus real target bearing, unwrapped, radians.
+    pub delta: f64,
+    /// The paper's literal sum of turned angles since the episode began, radians.
+    pub turn_sum: f64,
+    /// u: the steered-to target's angle relative to the heading, radians.
+    pub target_angle: f64,
+    /// Y: the fuzzy steering output, radians.
+    pub steer: f64,
+}
+
+/// A controller's command for one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Commanded linear speed, m/s.
+    pub v: f64,
+    /// Commanded turn rate, rad/s (CCW positive).
+    pub omega: f64,
+    /// Internals for the trajectory.
+    pub telemetry: Telemetry,
+}
+
+/// A navigation controller.
+pub trait Controller: Send {
+    /// How far the sonars need to see for this controller (its clip), metres.
+    fn sensing_range(&self) -> f64;
+    /// One control cycle.
+    fn decide(&mut self, obs: &Observation<'_>) -> Decision;
+}
+
+/// The controller kinds a user can ask for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// The paper's navigator: fuzzy control with actual–virtual target switching.
+    GeneticFuzzy,
+    /// Table 1 alone, always steering to the real target.
+    PureFuzzy,
+}
+
+impl ControllerKind {
+    /// The wire name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ControllerKind::GeneticFuzzy => "genetic_fuzzy",
+            ControllerKind::PureFuzzy => "pure_fuzzy",
+        }
+    }
+}
+
+/// A controller as a user names it: a kind and optional parameter overrides.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Which controller.
+    pub kind: ControllerKind,
+    /// Overrides of that kind's defaults (unknown fields are rejected).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub params: Option<serde_json::Value>,
+}
+
+/// A validated controller: its kind and complete parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", content = "params", rename_all = "snake_case")]
+pub enum ControllerConfig {
+    /// See [`GeneticFuzzy`].
+    GeneticFuzzy(NavigatorParams),
+    /// See [`PureFuzzy`].
+    PureFuzzy(PureFuzzyParams),
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig::GeneticFuzzy(NavigatorParams::default())
+    }
+}
+
+impl ControllerSpec {
+    /// Parses and validates the parameters. Pointers are relative to the
+    /// controller object (`/params/fuzzy/speed_low`).
+    pub fn build(&self) -> Result<ControllerConfig, ValidationErrors> {
+        let params = self
+            .params
+            .clone()
+            .unwrap_or_else(|| serde_json::Value::Object(Default::default()));
+        let config = match self.kind {
+            ControllerKind::GeneticFuzzy => ControllerConfig::GeneticFuzzy(
+                from_json_value(params).map_err(|e| e.under("/params"))?,
+            ),
+            ControllerKind::PureFuzzy => ControllerConfig::PureFuzzy(
+                from_json_value(params).map_err(|e| e.under("/params"))?,
+            ),
+        };
+        config.validate().map_err(|e| e.under("/params"))?;
+        Ok(config)
+    }
+}
+
+impl ControllerConfig {
+    /// The kind.
+    pub fn kind(&self) -> ControllerKind {
+        match self {
+            ControllerConfig::GeneticFuzzy(_) => ControllerKind::GeneticFuzzy,
+            ControllerConfig::PureFuzzy(_) => ControllerKind::PureFuzzy,
+        }
+    }
+
+    /// The complete parameters as JSON.
+    pub fn params_json(&self) -> serde_json::Value {
+        match self {
+            ControllerConfig::GeneticFuzzy(p) => serde_json::to_value(p),
+            ControllerConfig::PureFuzzy(p) => serde_json::to_value(p),
+        }
+        .expect("parameters serialise")
+    }
+
+    /// As a spec with complete parameters.
+    pub fn to_spec(&self) -> ControllerSpec {
+        ControllerSpec {
+            kind: self.kind(),
+            params: Some(self.params_json()),
+        }
+    }
+
+    /// Checks every parameter against its bounds (pointers relative to `params`).
+    pub fn validate(&self) -> Result<(), ValidationErrors> {
+        let mut v = crate::validation::Validator::new();
+        match self {
+            ControllerConfig::GeneticFuzzy(p) => p.validate(&mut v),
+            ControllerConfig::PureFuzzy(p) => p.fuzzy.validate(&mut v, "/fuzzy"),
+        }
+        v.finish()
+    }
+
+    /// A fresh controller for one episode.
+    pub fn instantiate(&self) -> Box<dyn Controller> {
+        match self {
+            ControllerConfig::GeneticFuzzy(p) => Box::new(GeneticFuzzy::new(*p)),
+            ControllerConfig::PureFuzzy(p) => Box::new(PureFuzzy::new(*p)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(json: &str) -> ControllerSpec {
+        serde_json::from_str(json).unwrap()
+    }
+
+    #[test]
+    fn a_kind_without_params_gets_the_defaults() {
+        let c = spec(r#"{"kind":"genetic_fuzzy"}"#).build().unwrap();
+        assert_eq!(c, ControllerConfig::GeneticFuzzy(NavigatorParams::default()));
+    }
+
+    #[test]
+    fn a_misspelt_parameter_is_rejected_with_its_path() {
+        let e = spec(r#"{"kind":"genetic_fuzzy","params":{"fuzzy":{"speed_lo":0.1}}}"#)
+            .build()
+            .unwrap_err();
+        assert_eq!(e.first().pointer, "/params/fuzzy/speed_lo");
+        assert!(e.first().message.contains("speed_lo"), "{e}");
+    }
+
+    #[test]
+    fn an_out_of_range_parameter_is_rejected_not_clamped() {
+        let e = spec(r#"{"kind":"pure_fuzzy","params":{"fuzzy":{"speed_high":7}}}"#)
+            .build()
+            .unwrap_err();
+        assert_eq!(e.first().pointer, "/params/fuzzy/speed_high");
+    }
+
+    #[test]
+    fn a_config_round_trips_through_its_spec() {
+        let c = spec(r#"{"kind":"genetic_fuzzy","params":{"switching":{"leave_rule":"heading_only"}}}"#)
+            .build()
+            .unwrap();
+        assert_eq!(c.to_spec().build().unwrap(), c);
+    }
+}

@@ -1,0 +1,357 @@
+//! The robot: a Pioneer P3-DX with its front sonar ring (ALGORITHM.md §5).
+//!
+//! [`RobotSpec`] is what a user may override (every field optional, unknown
+//! fields rejected); [`Robot`] is the validated, complete model the simulator
+//! runs. Defaults and the reason for each:
+//!
+//! | field | default | source |
+//! |---|---|---|
+//! | `body_radius` | 0.23 m | a circle between the P3-DX half-width (0.21 m) and ARIA's 0.25 m radius; 0.23 m is the value the prototype checked |
+//! | `wheel_track` | 0.33 m | P3-DX wheel separation; used only for the effort metric |
+//! | `max_speed` | 1.0 m/s | MobileSim |
+//! | `max_turn_rate` | 100°/s | MobileSim |
+//! | `max_acceleration` / `max_deceleration` | 0.3 / 0.6 m/s² | MobileSim |
+//! | `max_angular_acceleration` | 100°/s² | MobileSim `RotAccel` |
+//! | `control_period` | 0.1 s | the ARIA cycle |
+//! | sonars | S0 (69, 136 mm, +90°) … S7 (69, −136 mm, −90°) | ARIA `params/p3dx.p`; S0 is on the **left** |
+//! | `min_range` / `max_range` | 0.1 / 5 m | P3-DX sonar hardware |
+//! | `beam_rays` / `beam_width` | 5 rays over 15° | Stage's cone; the reading is the minimum over the rays. `beam_rays = 1` is MobileSim's single ray |
+//! | `noise_sigma` | 0.005 m | Gaussian range noise, inside the 0–10 mm of real sonar |
+//! | `round_robin` | off | real firmware fires one transducer every 40 ms |
+//!
+//! Readings nearer than `min_range` read as `min_range`; readings are only
+//! computed out to what the controller uses (its 0.30 m clip, never beyond
+//! `max_range`), since nothing farther changes any decision.
+
+use crate::geometry::{Point, Vector, deg, sin_cos};
+use crate::validation::{ValidationErrors, Validator};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// The number of sonars in the ring. The fuzzy controller's region table is
+/// defined per transducer, so the ring always has exactly eight.
+pub const SONAR_COUNT: usize = 8;
+
+/// One transducer: position in the robot frame (x forward, y left) and heading.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SonarMount {
+    /// Forward offset, metres.
+    pub x: f64,
+    /// Leftward offset, metres.
+    pub y: f64,
+    /// Heading relative to the robot's, radians, CCW positive.
+    pub heading: f64,
+}
+
+/// ARIA's P3-DX front ring, S0 (left) to S7 (right).
+pub const P3DX_SONARS: [SonarMount; SONAR_COUNT] = [
+    SonarMount { x: 0.069, y: 0.136, heading: deg(90.0) },
+    SonarMount { x: 0.114, y: 0.119, heading: deg(50.0) },
+    SonarMount { x: 0.148, y: 0.078, heading: deg(30.0) },
+    SonarMount { x: 0.166, y: 0.027, heading: deg(10.0) },
+    SonarMount { x: 0.166, y: -0.027, heading: deg(-10.0) },
+    SonarMount { x: 0.148, y: -0.078, heading: deg(-30.0) },
+    SonarMount { x: 0.114, y: -0.119, heading: deg(-50.0) },
+    SonarMount { x: 0.069, y: -0.136, heading: deg(-90.0) },
+];
+
+/// Overrides of the P3-DX defaults; every field is optional.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Body radius, metres (0.05–2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_radius: Option<f64>,
+    /// Wheel separation, metres (effort metric only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_track: Option<f64>,
+    /// Speed limit, m/s (0 < v ≤ 5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
+    /// Turn-rate limit, rad/s (0 < ω ≤ 20).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_turn_rate: Option<f64>,
+    /// Linear acceleration limit, m/s².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration: Option<f64>,
+    /// Linear deceleration limit, m/s².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_deceleration: Option<f64>,
+    /// Angular acceleration limit, rad/s².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_angular_acceleration: Option<f64>,
+    /// Control period, seconds (0.01–1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control_period: Option<f64>,
+    /// The eight sonar mounts, S0 (left) to S7 (right).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sonars: Option<Vec<SonarMount>>,
+    /// Hardware minimum range, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_range: Option<f64>,
+    /// Hardware maximum range, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_range: Option<f64>,
+    /// Rays per sonar beam (1 = a single ray; the reading is the minimum).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beam_rays: Option<u32>,
+    /// Full beam width, radians (ignored for a single ray).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beam_width: Option<f64>,
+    /// Standard deviation of Gaussian range noise, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_sigma: Option<f64>,
+    /// Fire one transducer per `firing_interval` instead of all each cycle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub round_robin: Option<bool>,
+    /// Time between two transducer firings in round-robin mode, seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub firing_interval: Option<f64>,
+}
+
+/// The validated robot model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    /// Body radius, metres.
+    pub body_radius: f64,
+    /// Wheel separation, metres.
+    pub wheel_track: f64,
+    /// m/s.
+    pub max_speed: f64,
+    /// rad/s.
+    pub max_turn_rate: f64,
+    /// m/s².
+    pub max_acceleration: f64,
+    /// m/s².
+    pub max_deceleration: f64,
+    /// rad/s².
+    pub max_angular_acceleration: f64,
+    /// Seconds per control cycle.
+    pub control_period: f64,
+    /// S0 … S7.
+    pub sonars: [SonarMount; SONAR_COUNT],
+    /// Metres.
+    pub min_range: f64,
+    /// Metres.
+    pub max_range: f64,
+    /// Rays per beam.
+    pub beam_rays: u32,
+    /// Radians.
+    pub beam_width: f64,
+    /// Metres.
+    pub noise_sigma: f64,
+    /// Round-robin firing.
+    pub round_robin: bool,
+    /// Seconds between firings in round-robin mode.
+    pub firing_interval: f64,
+}
+
+impl Default for Robot {
+    fn default() -> Self {
+        Robot {
+            body_radius: 0.23,
+            wheel_track: 0.33,
+            max_speed: 1.0,
+            max_turn_rate: deg(100.0),
+            max_acceleration: 0.3,
+            max_deceleration: 0.6,
+            max_angular_acceleration: deg(100.0),
+            control_period: 0.1,
+            sonars: P3DX_SONARS,
+            min_range: 0.1,
+            max_range: 5.0,
+            beam_rays: 5,
+            beam_width: deg(15.0),
+            noise_sigma: 0.005,
+            round_robin: false,
+            firing_interval: 0.04,
+        }
+    }
+}
+
+/// Largest number of rays per beam.
+pub const MAX_BEAM_RAYS: u32 = 32;
+
+impl RobotSpec {
+    /// Applies the overrides to the P3-DX defaults and validates the result.
+    /// Pointers are relative to the robot object.
+    pub fn build(&self) -> Result<Robot, ValidationErrors> {
+        let d = Robot::default();
+        let mut v = Validator::new();
+        let mut get = |value: Option<f64>, default: f64, lo: f64, hi: f64, name: &str, positive: bool| {
+            let x = value.unwrap_or(default);
+            let at = format!("/{name}");
+            if positive {
+                v.positive_up_to(x, hi, &at, name);
+            } else {
+                v.in_range(x, lo, hi, &at, name);
+            }
+            x
+        };
+        let body_radius = get(self.body_radius, d.body_radius, 0.05, 2.0, "body_radius", false);
+        let wheel_track = get(self.wheel_track, d.wheel_track, 0.05, 4.0, "wheel_track", false);
+        let max_speed = get(self.max_speed, d.max_speed, 0.0, 5.0, "max_speed", true);
+        let max_turn_rate = get(self.max_turn_rate, d.max_turn_rate, 0.0, 20.0, "max_turn_rate", true);
+        let max_acceleration = get(self.max_acceleration, d.max_acceleration, 0.0, 50.0, "max_acceleration", true);
+        let max_deceleration = get(self.max_deceleration, d.max_deceleration, 0.0, 50.0, "max_deceleration", true);
+        let max_angular_acceleration = get(
+            self.max_angular_acceleration,
+            d.max_angular_acceleration,
+            0.0,
+            200.0,
+            "max_angular_acceleration",
+            true,
+        );
+        let control_period = get(self.control_period, d.control_period, 0.01, 1.0, "control_period", false);
+        let min_range = get(self.min_range, d.min_range, 0.0, 1.0, "min_range", false);
+        let max_range = get(self.max_range, d.max_range, 0.1, 20.0, "max_range", false);
+        let beam_width = get(self.beam_width, d.beam_width, 0.0, deg(90.0), "beam_width", false);
+        let noise_sigma = get(self.noise_sigma, d.noise_sigma, 0.0, 0.1, "noise_sigma", false);
+        let firing_interval = get(self.firing_interval, d.firing_interval, 0.001, 1.0, "firing_interval", false);
+        let beam_rays = self.beam_rays.unwrap_or(d.beam_rays);
+        v.check(
+            (1..=MAX_BEAM_RAYS).contains(&beam_rays),
+            "/beam_rays",
+            format!("beam_rays must be between 1 and {MAX_BEAM_RAYS}, got {beam_rays}"),
+        );
+        v.check(
+            min_range < max_range,
+            "/min_range",
+            format!("min_range ({min_range}) must be below max_range ({max_range})"),
+        );
+        let mut sonars = d.sonars;
+        if let Some(list) = &self.sonars {
+            if list.len() != SONAR_COUNT {
+                v.error(
+                    "/sonars",
+                    format!(
+                        "the ring has exactly {SONAR_COUNT} sonars (S0 left … S7 right), got {}",
+                        list.len()
+                    ),
+                );
+            } else {
+                for (i, s) in list.iter().enumerate() {
+                    v.in_range(s.x, -1.0, 1.0, &format!("/sonars/{i}/x"), "a sonar offset");
+                    v.in_range(s.y, -1.0, 1.0, &format!("/sonars/{i}/y"), "a sonar offset");
+                    v.in_range(s.heading, -crate::geometry::PI, crate::geometry::PI, &format!("/sonars/{i}/heading"), "a sonar heading");
+                    sonars[i] = *s;
+                }
+            }
+        }
+        v.finish()?;
+        Ok(Robot {
+            body_radius,
+            wheel_track,
+            max_speed,
+            max_turn_rate,
+            max_acceleration,
+            max_deceleration,
+            max_angular_acceleration,
+            control_period,
+            sonars,
+            min_range,
+            max_range,
+            beam_rays,
+            beam_width,
+            noise_sigma,
+            round_robin: self.round_robin.unwrap_or(d.round_robin),
+            firing_interval,
+        })
+    }
+}
+
+/// Sonar geometry precomputed in the robot frame: each ray's origin and unit
+/// direction, so a step only rotates them by the heading (no trigonometry per ray).
+#[derive(Debug, Clone)]
+pub struct SonarGeometry {
+    /// Mount positions in the robot frame.
+    pub origins: [Vector; SONAR_COUNT],
+    /// `beam_rays` unit directions per sonar, robot frame, flattened.
+    pub directions: Vec<Vector>,
+    /// Rays per beam.
+    pub rays: usize,
+    /// The farthest any sonar origin lies from the robot centre.
+    pub reach: f64,
+}
+
+impl SonarGeometry {
+    /// Precomputes the ray fan of `robot`.
+    pub fn new(robot: &Robot) -> Self {
+        let rays = robot.beam_rays as usize;
+        let mut directions = Vec::with_capacity(SONAR_COUNT * rays);
+        let mut origins = [Vector::zeros(); SONAR_COUNT];
+        let mut reach: f64 = 0.0;
+        for (i, s) in robot.sonars.iter().enumerate() {
+            origins[i] = Vector::new(s.x, s.y);
+            reach = reach.max(origins[i].norm());
+            for k in 0..rays {
+                let offset = if rays == 1 {
+                    0.0
+                } else {
+                    robot.beam_width * (k as f64 / (rays - 1) as f64 - 0.5)
+                };
+                let (sn, cs) = sin_cos(s.heading + offset);
+                directions.push(Vector::new(cs, sn));
+            }
+        }
+        SonarGeometry {
+            origins,
+            directions,
+            rays,
+            reach,
+        }
+    }
+}
+
+/// Rotates a robot-frame vector by a heading given as `(sin, cos)`.
+#[inline]
+pub fn rotate(v: Vector, sin: f64, cos: f64) -> Vector {
+    Vector::new(cos * v.x - sin * v.y, sin * v.x + cos * v.y)
+}
+
+/// A robot-frame point to the world frame.
+#[inline]
+pub fn to_world(position: Point, v: Vector, sin: f64, cos: f64) -> Point {
+    position + rotate(v, sin, cos)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_empty_spec_gives_the_p3dx_defaults() {
+        assert_eq!(RobotSpec::default().build().unwrap(), Robot::default());
+    }
+
+    #[test]
+    fn a_ring_of_the_wrong_size_is_rejected() {
+        let spec = RobotSpec {
+            sonars: Some(P3DX_SONARS[..6].to_vec()),
+            ..Default::default()
+        };
+        let e = spec.build().unwrap_err();
+        assert_eq!(e.first().pointer, "/sonars");
+    }
+
+    #[test]
+    fn every_bad_override_is_reported_at_its_field() {
+        let spec: RobotSpec = serde_json::from_str(
+            r#"{"body_radius": -1, "beam_rays": 0, "min_range": 6, "noise_sigma": 1}"#,
+        )
+        .unwrap();
+        let e = spec.build().unwrap_err();
+        let pointers: Vec<&str> = e.0.iter().map(|e| e.pointer.as_str()).collect();
+        for p in ["/body_radius", "/beam_rays", "/min_range", "/noise_sigma"] {
+            assert!(pointers.contains(&p), "{p} missing from {pointers:?}");
+        }
+    }
+
+    #[test]
+    fn s0_looks_left_and_s7_looks_right() {
+        let g = SonarGeometry::new(&Robot { beam_rays: 1, ..Robot::default() });
+        assert!((g.directions[0] - Vector::new(0.0, 1.0)).norm() < 1e-12);
+        assert!((g.directions[7] - Vector::new(0.0, -1.0)).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,151 @@
+//! What an episode produces: a sample per control cycle, an outcome, metrics.
+//!
+//! Samples hold what is needed to redraw the paper's Fig. 8 (target angle,
+//! steering, heading over time) and Fig. 2/6 (the path coloured by mode).
+//! On the wire, numbers are rounded to 1e-6 (positions in micrometres,
+//! angles in microradians) — far below any physical meaning and half the
+//! bytes; the rounding is part of the deterministic output.
+
+use crate::fuzzy::Grades;
+use crate::nav::Mode;
+use crate::robot::SONAR_COUNT;
+use serde::{Deserialize, Serialize, Serializer};
+use utoipa::ToSchema;
+
+fn round6(x: f64) -> f64 {
+    (x * 1e6).round() / 1e6
+}
+
+fn ser6<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_f64(round6(*x))
+}
+
+fn ser_ranges<S: Serializer>(r: &[Option<f64>; SONAR_COUNT], s: S) -> Result<S::Ok, S::Error> {
+    let rounded: [Option<f64>; SONAR_COUNT] = r.map(|x| x.map(round6));
+    rounded.serialize(s)
+}
+
+fn ser_grades<S: Serializer>(g: &Grades, s: S) -> Result<S::Ok, S::Error> {
+    Grades {
+        r: round6(g.r),
+        rf: round6(g.rf),
+        f: round6(g.f),
+        lf: round6(g.lf),
+        l: round6(g.l),
+        no: round6(g.no),
+    }
+    .serialize(s)
+}
+
+/// One control cycle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Sample {
+    /// Simulated time, seconds.
+    #[serde(serialize_with = "ser6")]
+    pub t: f64,
+    /// Position x, metres.
+    #[serde(serialize_with = "ser6")]
+    pub x: f64,
+    /// Position y, metres.
+    #[serde(serialize_with = "ser6")]
+    pub y: f64,
+    /// Heading, radians, CCW from +x, in (−π, π].
+    #[serde(serialize_with = "ser6")]
+    pub theta: f64,
+    /// Linear speed applied during this cycle, m/s.
+    #[serde(serialize_with = "ser6")]
+    pub v: f64,
+    /// Turn rate applied during this cycle, rad/s.
+    #[serde(serialize_with = "ser6")]
+    pub omega: f64,
+    /// S0 (left) … S7 (right) ranges, metres; null when nothing echoes within the clip.
+    #[serde(serialize_with = "ser_ranges")]
+    pub ranges: [Option<f64>; SONAR_COUNT],
+    /// Obstacle grades R, RF, F, LF, L, NO.
+    #[serde(serialize_with = "ser_grades")]
+    pub grades: Grades,
+    /// Steering to the real or a virtual target.
+    pub mode: Mode,
+    /// Shift sense: +1 counter-clockwise, −1 clockwise, 0 in real mode.
+    pub sense: i8,
+    /// δ, the virtual target's offset from the real bearing (unwrapped), radians.
+    #[serde(serialize_with = "ser6")]
+    pub delta: f64,
+    /// Sum of turned angles since the current virtual-target episode began, radians.
+    #[serde(serialize_with = "ser6")]
+    pub turn_sum: f64,
+    /// u, the steered-to target's angle relative to the heading, radians.
+    #[serde(serialize_with = "ser6")]
+    pub target_angle: f64,
+    /// Y, the fuzzy steering output, radians.
+    #[serde(serialize_with = "ser6")]
+    pub steer: f64,
+    /// Body clearance to the nearest obstacle (saturates at the sensing horizon), metres.
+    #[serde(serialize_with = "ser6")]
+    pub clearance: f64,
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Within the goal tolerance.
+    ReachedGoal,
+    /// The body touched an obstacle.
+    Collision,
+    /// Moved less than 5 cm in 60 s.
+    Stall,
+    /// Re-entered the same state cell while making no progress.
+    LimitCycle,
+    /// Ran out of steps.
+    Timeout,
+}
+
+impl Outcome {
+    /// The wire name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Outcome::ReachedGoal => "reached_goal",
+            Outcome::Collision => "collision",
+            Outcome::Stall => "stall",
+            Outcome::LimitCycle => "limit_cycle",
+            Outcome::Timeout => "timeout",
+        }
+    }
+
+    /// All outcomes, in a fixed order.
+    pub const ALL: [Outcome; 5] = [
+        Outcome::ReachedGoal,
+        Outcome::Collision,
+        Outcome::Stall,
+        Outcome::LimitCycle,
+        Outcome::Timeout,
+    ];
+}
+
+/// Summary numbers of an episode.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Metrics {
+    /// Control cycles simulated (moves made).
+    pub steps: u64,
+    /// Simulated time, seconds.
+    pub time_s: f64,
+    /// Distance driven, metres.
+    pub path_length_m: f64,
+    /// Σ|Δθ|, radians.
+    pub total_turn_rad: f64,
+    /// Smallest body clearance, metres.
+    pub min_clearance_m: f64,
+    /// Mean body clearance per cycle (saturating at the sensing horizon), metres.
+    pub mean_clearance_m: f64,
+    /// Time spent moving slower than 5 mm/s, seconds.
+    pub stall_time_s: f64,
+    /// Wheel travel ∫(|v| + (track/2)·|ω|) dt, metres.
+    pub effort_m: f64,
+    /// Number of switches from the real to a virtual target.
+    pub virtual_episodes: u32,
+    /// Largest |δ|, radians.
+    pub max_abs_delta_rad: f64,
+    /// Distance from the goal at the end, metres.
+    pub final_goal_distance_m: f64,
+}

@@ -1,0 +1,286 @@
+//! World validation: finite numbers, simple polygons, positive radii, grids
+//! that are rectangular and made of known characters, and the size limits.
+
+use super::{GridSpec, ObstacleSpec, WorldSpec};
+use crate::geometry::{Point, segments_intersect};
+use crate::validation::{ValidationErrors, Validator};
+
+/// The documented size limits of a world. Anything larger is rejected with a
+/// message naming the limit.
+pub mod limits {
+    /// Most obstacles in `world.obstacles`.
+    pub const MAX_OBSTACLES: usize = 10_000;
+    /// Most vertices of one polygon (simplicity is checked in O(n²)).
+    pub const MAX_POLYGON_POINTS: usize = 1_000;
+    /// Most primitives (segments and circles) after polygons and grid are reduced.
+    pub const MAX_PRIMITIVES: usize = 400_000;
+    /// Most rows, and most columns, of a grid.
+    pub const MAX_GRID_SIDE: usize = 4_096;
+    /// Most cells of a grid (rows × columns).
+    pub const MAX_GRID_CELLS: usize = 4_194_304;
+    /// Smallest grid cell, metres.
+    pub const MIN_GRID_CELL: f64 = 0.005;
+    /// Largest grid cell, metres.
+    pub const MAX_GRID_CELL: f64 = 10.0;
+    /// Largest |coordinate| anywhere in a world, metres.
+    pub const MAX_COORDINATE: f64 = 10_000.0;
+    /// Largest circle radius, metres.
+    pub const MAX_RADIUS: f64 = 1_000.0;
+}
+use limits::*;
+
+fn point(v: &mut Validator, p: [f64; 2], pointer: &str) -> bool {
+    let mut ok = true;
+    for (k, c) in p.iter().enumerate() {
+        ok &= v.in_range(
+            *c,
+            -MAX_COORDINATE,
+            MAX_COORDINATE,
+            &format!("{pointer}/{k}"),
+            "a coordinate",
+        );
+    }
+    ok
+}
+
+pub(super) fn validate(spec: &WorldSpec) -> Result<(), ValidationErrors> {
+    let mut v = Validator::new();
+    if spec.obstacles.len() > MAX_OBSTACLES {
+        v.error(
+            "/obstacles",
+            format!(
+                "a world holds at most {MAX_OBSTACLES} obstacles, got {}",
+                spec.obstacles.len()
+            ),
+        );
+        return v.finish();
+    }
+    let mut primitives = 0usize;
+    for (i, o) in spec.obstacles.iter().enumerate() {
+        let at = format!("/obstacles/{i}");
+        match o {
+            ObstacleSpec::Segment { from, to } => {
+                primitives += 1;
+                let ok = point(&mut v, *from, &format!("{at}/from"))
+                    & point(&mut v, *to, &format!("{at}/to"));
+                if ok && from == to {
+                    v.error(format!("{at}/to"), "a segment needs two distinct ends");
+                }
+            }
+            ObstacleSpec::Circle { center, radius } => {
+                primitives += 1;
+                point(&mut v, *center, &format!("{at}/center"));
+                v.positive_up_to(*radius, MAX_RADIUS, &format!("{at}/radius"), "a radius");
+            }
+            ObstacleSpec::Polygon { points } => {
+                primitives += points.len();
+                polygon(&mut v, points, &format!("{at}/points"));
+            }
+        }
+    }
+    if let Some(grid) = &spec.grid {
+        primitives += grid_cells(&mut v, grid);
+    }
+    if primitives > MAX_PRIMITIVES {
+        v.error(
+            "",
+            format!("the world reduces to {primitives} primitives, more than the limit of {MAX_PRIMITIVES}"),
+        );
+    }
+    v.finish()
+}
+
+fn polygon(v: &mut Validator, points: &[[f64; 2]], at: &str) {
+    if points.len() < 3 {
+        v.error(at, format!("a polygon needs at least 3 points, got {}", points.len()));
+        return;
+    }
+    if points.len() > MAX_POLYGON_POINTS {
+        v.error(
+            at,
+            format!("a polygon has at most {MAX_POLYGON_POINTS} points, got {}", points.len()),
+        );
+        return;
+    }
+    let mut ok = true;
+    for (k, p) in points.iter().enumerate() {
+        ok &= point(v, *p, &format!("{at}/{k}"));
+    }
+    if !ok {
+        return;
+    }
+    let pts: Vec<Point> = points.iter().map(|p| Point::new(p[0], p[1])).collect();
+    let n = pts.len();
+    for k in 0..n {
+        if pts[k] == pts[(k + 1) % n] {
+            v.error(
+                format!("{at}/{}", (k + 1) % n),
+                format!("point {} repeats point {k}: a polygon's edges must have length", (k + 1) % n),
+            );
+            return;
+        }
+    }
+    for i in 0..n {
+        let (a, b) = (pts[i], pts[(i + 1) % n]);
+        for j in (i + 1)..n {
+            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
+            if adjacent {
+                continue;
+            }
+            let (c, d) = (pts[j], pts[(j + 1) % n]);
+            if segments_intersect(a, b, c, d) {
+                v.error(
+                    at,
+                    format!(
+                        "the polygon is not simple: edge {i}–{} crosses edge {j}–{}",
+                        (i + 1) % n,
+                        (j + 1) % n
+                    ),
+                );
+                return;
+            }
+        }
+    }
+    // Adjacent edges folding back onto each other also make a non-simple polygon.
+    for k in 0..n {
+        let (a, b, c) = (pts[k], pts[(k + 1) % n], pts[(k + 2) % n]);
+        let cross = (b - a).perp(&(c - b));
+        if cross.abs() < 1e-15 && (b - a).dot(&(c - b)) < 0.0 {
+            v.error(
+                format!("{at}/{}", (k + 1) % n),
+                "the polygon folds back on itself at this point",
+            );
+            return;
+        }
+    }
+    let area2: f64 = (0..n)
+        .map(|k| {
+            let (a, b) = (pts[k], pts[(k + 1) % n]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum();
+    if area2.abs() < 1e-12 {
+        v.error(at, "the polygon is degenerate: its area is zero");
+        return;
+    }
+}
+
+/// Validates a grid; returns an upper bound on the primitives it becomes.
+fn grid_cells(v: &mut Validator, grid: &GridSpec) -> usize {
+    let at = "/grid";
+    v.in_range(grid.cell, MIN_GRID_CELL, MAX_GRID_CELL, &format!("{at}/cell"), "the cell size");
+    point(v, grid.origin, &format!("{at}/origin"));
+    let rows = grid.rows.len();
+    if rows == 0 {
+        v.error(format!("{at}/rows"), "a grid needs at least one row");
+        return 0;
+    }
+    let cols = grid.rows[0].len();
+    if rows > MAX_GRID_SIDE || cols > MAX_GRID_SIDE || rows * cols > MAX_GRID_CELLS {
+        v.error(
+            format!("{at}/rows"),
+            format!(
+                "a grid is at most {MAX_GRID_SIDE}×{MAX_GRID_SIDE} and {MAX_GRID_CELLS} cells, got {rows}×{cols}"
+            ),
+        );
+        return 0;
+    }
+    if cols == 0 {
+        v.error(format!("{at}/rows/0"), "grid rows must not be empty");
+        return 0;
+    }
+    for (r, row) in grid.rows.iter().enumerate() {
+        if row.len() != cols {
+            v.error(
+                format!("{at}/rows/{r}"),
+                format!("row {r} has {} cells but row 0 has {cols}: all rows must be equally long", row.len()),
+            );
+            return 0;
+        }
+        if let Some(c) = row.bytes().position(|b| b != b'#' && b != b'.') {
+            let ch = row[c..].chars().next().unwrap_or('?');
+            v.error(
+                format!("{at}/rows/{r}"),
+                format!("row {r}, column {c}: unknown cell {ch:?} (use '#' for occupied, '.' for free)"),
+            );
+            return 0;
+        }
+    }
+    if grid.cell.is_finite() && grid.origin.iter().all(|c| c.is_finite()) {
+        let far = [
+            grid.origin[0] + cols as f64 * grid.cell,
+            grid.origin[1] + rows as f64 * grid.cell,
+        ];
+        if far.iter().any(|c| c.abs() > MAX_COORDINATE) {
+            v.error(
+                format!("{at}/cell"),
+                format!("the grid reaches beyond ±{MAX_COORDINATE} m"),
+            );
+        }
+    }
+    let bytes: Vec<&[u8]> = grid.rows.iter().map(|r| r.as_bytes()).collect();
+    4 * super::merge_occupied_runs(&bytes).len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn errors(json: &str) -> Vec<String> {
+        let spec: WorldSpec = serde_json::from_str(json).unwrap();
+        match validate(&spec) {
+            Ok(()) => vec![],
+            Err(e) => e.0.into_iter().map(|e| format!("{} {}", e.pointer, e.message)).collect(),
+        }
+    }
+
+    #[test]
+    fn a_bowtie_polygon_is_rejected_as_not_simple() {
+        let e = errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,1],[1,0],[0,1]]}]}"#);
+        assert_eq!(e.len(), 1);
+        assert!(e[0].starts_with("/obstacles/0/points") && e[0].contains("not simple"), "{e:?}");
+    }
+
+    #[test]
+    fn either_winding_is_accepted() {
+        assert!(errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,0],[1,1],[0,1]]}]}"#).is_empty());
+        assert!(errors(r#"{"obstacles":[{"type":"polygon","points":[[0,1],[1,1],[1,0],[0,0]]}]}"#).is_empty());
+    }
+
+    #[test]
+    fn collinear_and_two_point_polygons_are_rejected() {
+        let e = errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,0],[2,0]]}]}"#);
+        assert!(e[0].starts_with("/obstacles/0/points"), "{e:?}");
+        assert!(e[0].contains("degenerate") || e[0].contains("folds back"), "{e:?}");
+        let e = errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,0]]}]}"#);
+        assert!(e[0].contains("at least 3"), "{e:?}");
+    }
+
+    #[test]
+    fn a_circle_with_a_non_positive_radius_points_at_its_radius() {
+        let e = errors(r#"{"obstacles":[{"type":"circle","center":[0,0],"radius":0}]}"#);
+        assert!(e[0].starts_with("/obstacles/0/radius "), "{e:?}");
+    }
+
+    #[test]
+    fn grid_rows_of_unequal_length_or_unknown_characters_are_rejected() {
+        let e = errors(r#"{"grid":{"cell":0.1,"origin":[0,0],"rows":["..#","..##"]}}"#);
+        assert!(e[0].starts_with("/grid/rows/1 ") && e[0].contains("equally long"), "{e:?}");
+        let e = errors(r#"{"grid":{"cell":0.1,"origin":[0,0],"rows":["..x"]}}"#);
+        assert!(e[0].contains("unknown cell 'x'"), "{e:?}");
+    }
+
+    #[test]
+    fn too_many_obstacles_are_rejected_with_the_limit() {
+        let seg = r#"{"type":"segment","from":[0,0],"to":[1,0]}"#;
+        let many = vec![seg; MAX_OBSTACLES + 1].join(",");
+        let e = errors(&format!(r#"{{"obstacles":[{many}]}}"#));
+        assert!(e[0].contains(&MAX_OBSTACLES.to_string()), "{e:?}");
+    }
+
+    #[test]
+    fn coordinates_beyond_the_limit_are_rejected() {
+        let e = errors(r#"{"obstacles":[{"type":"segment","from":[0,0],"to":[1e9,0]}]}"#);
+        assert!(e[0].starts_with("/obstacles/0/to/0 "), "{e:?}");
+    }
+}
