@@ -3,17 +3,20 @@
 //! with GA tuning, baselines and an HTTP service.
 //!
 //! The crate is a pure, synchronous core — [`geometry`], [`world`],
-//! [`robot`], [`scenario`], [`fuzzy`], [`nav`], [`sim`], [`builtin`] — with
-//! adapters around it. The core does no I/O, reads no clock and uses no
-//! global randomness; see `ARCHITECTURE.md` for the invariants.
+//! [`robot`], [`scenario`], [`fuzzy`], [`nav`], [`sim`], [`builtin`],
+//! [`render`], [`ga`] — with adapters around it ([`store`]). The core does no
+//! I/O, reads no clock and uses no global randomness; see `ARCHITECTURE.md`
+//! for the invariants.
 
 pub mod builtin;
 pub mod fuzzy;
+pub mod ga;
 pub mod geometry;
 pub mod nav;
 pub mod render;
 pub mod robot;
 pub mod scenario;
 pub mod sim;
+pub mod store;
 pub mod validation;
 pub mod world;
