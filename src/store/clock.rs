@@ -1,0 +1,42 @@
+//! Timestamps as sortable text, and JSON columns as text.
+//!
+//! Times come from the application clock, not from SQL (`now()` differs between
+//! backends), formatted as RFC 3339 UTC with exactly three fractional digits so
+//! that comparing the text compares the instants (lease expiry is such a
+//! comparison).
+
+use serde_json::Value;
+use time::OffsetDateTime;
+use time::format_description::FormatItem;
+use time::macros::format_description;
+
+use super::StoreError;
+
+const FORMAT: &[FormatItem<'static>] =
+    format_description!("[year]-[month]-[day]T[hour]:[minute]:[second].[subsecond digits:3]Z");
+
+/// Formats an instant in the stored timestamp format.
+pub(crate) fn format(at: OffsetDateTime) -> String {
+    let utc = at.to_offset(time::UtcOffset::UTC);
+    // The format has only numeric components of a valid date: it cannot fail
+    // for years 0..=9999; fall back to RFC 3339 rather than panic beyond that.
+    utc.format(FORMAT)
+        .or_else(|_| utc.format(&time::format_description::well_known::Rfc3339))
+        .unwrap_or_default()
+}
+
+/// The current time, formatted.
+pub(crate) fn now() -> String {
+    format(OffsetDateTime::now_utc())
+}
+
+/// Serializes a JSON value for a TEXT column.
+pub(crate) fn json_text(value: &Value) -> String {
+    // Serializing a `Value` to a string cannot fail (its keys are strings).
+    value.to_string()
+}
+
+/// Parses a JSON TEXT column.
+pub(crate) fn parse_json(column: &str, text: &str) -> Result<Value, StoreError> {
+    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
+}

@@ -1,0 +1,122 @@
+//! Controllers: a kind, its parameters and where they came from.
+//!
+//! Tuning jobs create controllers on completion through
+//! `Store::complete_tuning`, in the same transaction that completes the job;
+//! [`Store::insert_controller`] is for everything else (imports, built-ins the
+//! service chooses to persist).
+
+use serde_json::Value;
+use sqlx::Row;
+use sqlx::sqlite::SqliteRow;
+
+use super::page::Keyset;
+use super::{Page, PageRequest, Store, StoreError, clock};
+
+/// A controller to store.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NewController {
+    /// The controller family (`"genetic_fuzzy"`, `"pure_fuzzy"`, …).
+    pub kind: String,
+    /// Its parameters, as the `nav` module reads them.
+    pub params: Value,
+    /// Provenance, e.g. `{"tuning_job": "<id>"}` or `"builtin"`.
+    pub source: Value,
+}
+
+/// A stored controller.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerRecord {
+    /// Generated id (UUID v4).
+    pub id: String,
+    /// The controller family.
+    pub kind: String,
+    /// Its parameters.
+    pub params: Value,
+    /// Provenance.
+    pub source: Value,
+    /// Insertion time (RFC 3339 UTC, milliseconds).
+    pub created_at: String,
+}
+
+pub(crate) const INSERT: &str =
+    "INSERT INTO controllers (id, kind, params, source, created_at) VALUES ($1, $2, $3, $4, $5)
+     RETURNING id, kind, params, source, created_at";
+
+/// Binds a [`NewController`] to [`INSERT`].
+pub(crate) fn insert_query<'a>(
+    controller: &'a NewController,
+) -> sqlx::query::Query<'a, sqlx::Sqlite, sqlx::sqlite::SqliteArguments> {
+    sqlx::query(INSERT)
+        .bind(uuid::Uuid::new_v4().to_string())
+        .bind(controller.kind.as_str())
+        .bind(clock::json_text(&controller.params))
+        .bind(clock::json_text(&controller.source))
+        .bind(clock::now())
+}
+
+pub(crate) fn from_row(row: &SqliteRow) -> Result<ControllerRecord, StoreError> {
+    let params: String = row.try_get("params")?;
+    let source: String = row.try_get("source")?;
+    Ok(ControllerRecord {
+        id: row.try_get("id")?,
+        kind: row.try_get("kind")?,
+        params: clock::parse_json("controllers.params", &params)?,
+        source: clock::parse_json("controllers.source", &source)?,
+        created_at: row.try_get("created_at")?,
+    })
+}
+
+impl Store {
+    /// Stores a controller under a new id.
+    pub async fn insert_controller(
+        &self,
+        controller: &NewController,
+    ) -> Result<ControllerRecord, StoreError> {
+        let row = insert_query(controller).fetch_one(&self.pool).await?;
+        from_row(&row)
+    }
+
+    /// The controller with this id, if stored.
+    pub async fn get_controller(&self, id: &str) -> Result<Option<ControllerRecord>, StoreError> {
+        let row = sqlx::query(
+            "SELECT id, kind, params, source, created_at FROM controllers WHERE id = $1",
+        )
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.as_ref().map(from_row).transpose()
+    }
+
+    /// Stored controllers, newest first.
+    pub async fn list_controllers(
+        &self,
+        page: &PageRequest,
+    ) -> Result<Page<ControllerRecord>, StoreError> {
+        let keyset = Keyset::from_request(page)?;
+        let rows = match &keyset.after {
+            None => {
+                sqlx::query(
+                    "SELECT id, kind, params, source, created_at FROM controllers
+                     ORDER BY created_at DESC, id DESC LIMIT $1",
+                )
+                .bind(keyset.fetch_limit())
+                .fetch_all(&self.pool)
+                .await?
+            }
+            Some((created_at, id)) => {
+                sqlx::query(
+                    "SELECT id, kind, params, source, created_at FROM controllers
+                     WHERE (created_at, id) < ($1, $2)
+                     ORDER BY created_at DESC, id DESC LIMIT $3",
+                )
+                .bind(created_at)
+                .bind(id)
+                .bind(keyset.fetch_limit())
+                .fetch_all(&self.pool)
+                .await?
+            }
+        };
+        let items = rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?;
+        Ok(keyset.finish(items, |c| (&c.created_at, &c.id)))
+    }
+}

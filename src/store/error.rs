@@ -1,0 +1,35 @@
+//! The one error type of the storage boundary.
+//!
+//! Callers branch on the kind: [`StoreError::NotFound`] and
+//! [`StoreError::Conflict`] are answers about the request (404, 409),
+//! [`StoreError::InvalidCursor`] is bad input (400/422), everything else is a
+//! failure of the database or of a stored row (500/503).
+
+/// What went wrong in a [`Store`](super::Store) call.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// A row the call refers to does not exist.
+    #[error("{entity} {id} not found")]
+    NotFound {
+        /// The kind of row: "job", "scenario", …
+        entity: &'static str,
+        /// The id that was asked for.
+        id: String,
+    },
+    /// The call contradicts stored state (an idempotency key reused with a
+    /// different request, a trajectory chunk out of order, …).
+    #[error("conflict: {0}")]
+    Conflict(String),
+    /// A pagination cursor that this store did not produce.
+    #[error("invalid pagination cursor")]
+    InvalidCursor,
+    /// A stored row that cannot be read back (bad JSON, unknown status, …).
+    #[error("corrupt stored row: {0}")]
+    Corrupt(String),
+    /// The database failed (I/O, lock timeout, constraint, …).
+    #[error("database error: {0}")]
+    Database(#[from] sqlx::Error),
+    /// The embedded migrations could not be applied.
+    #[error("migration failed: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+}

@@ -1,0 +1,98 @@
+//! User scenarios: JSON documents stored under a generated id.
+//!
+//! The store keeps the document as given; validating it is the HTTP layer's
+//! job (built-in scenarios are not stored at all: the HTTP layer merges them
+//! into its listing).
+
+use serde_json::Value;
+use sqlx::Row;
+use sqlx::sqlite::SqliteRow;
+
+use super::page::Keyset;
+use super::{Page, PageRequest, Store, StoreError, clock};
+
+/// A stored scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioRecord {
+    /// Generated id (UUID v4).
+    pub id: String,
+    /// Optional display name.
+    pub name: Option<String>,
+    /// The scenario document, as stored.
+    pub document: Value,
+    /// Insertion time (RFC 3339 UTC, milliseconds).
+    pub created_at: String,
+}
+
+fn from_row(row: &SqliteRow) -> Result<ScenarioRecord, StoreError> {
+    let document: String = row.try_get("document")?;
+    Ok(ScenarioRecord {
+        id: row.try_get("id")?,
+        name: row.try_get("name")?,
+        document: clock::parse_json("scenarios.document", &document)?,
+        created_at: row.try_get("created_at")?,
+    })
+}
+
+impl Store {
+    /// Stores a scenario document under a new id.
+    pub async fn insert_scenario(
+        &self,
+        name: Option<&str>,
+        document: &Value,
+    ) -> Result<ScenarioRecord, StoreError> {
+        let row = sqlx::query(
+            "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, $2, $3, $4)
+             RETURNING id, name, document, created_at",
+        )
+        .bind(uuid::Uuid::new_v4().to_string())
+        .bind(name)
+        .bind(clock::json_text(document))
+        .bind(clock::now())
+        .fetch_one(&self.pool)
+        .await?;
+        from_row(&row)
+    }
+
+    /// The scenario with this id, if stored.
+    pub async fn get_scenario(&self, id: &str) -> Result<Option<ScenarioRecord>, StoreError> {
+        let row = sqlx::query("SELECT id, name, document, created_at FROM scenarios WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(from_row).transpose()
+    }
+
+    /// Stored scenarios, newest first.
+    pub async fn list_scenarios(
+        &self,
+        page: &PageRequest,
+    ) -> Result<Page<ScenarioRecord>, StoreError> {
+        let keyset = Keyset::from_request(page)?;
+        let rows = match &keyset.after {
+            None => {
+                sqlx::query(
+                    "SELECT id, name, document, created_at FROM scenarios
+                     ORDER BY created_at DESC, id DESC LIMIT $1",
+                )
+                .bind(keyset.fetch_limit())
+                .fetch_all(&self.pool)
+                .await?
+            }
+            Some((created_at, id)) => {
+                sqlx::query(
+                    "SELECT id, name, document, created_at FROM scenarios
+                     WHERE (created_at, id) < ($1, $2)
+                     ORDER BY created_at DESC, id DESC LIMIT $3",
+                )
+                .bind(created_at)
+                .bind(id)
+                .bind(keyset.fetch_limit())
+                .fetch_all(&self.pool)
+                .await?
+            }
+        };
+        let items = rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?;
+        Ok(keyset.finish(items, |s| (&s.created_at, &s.id)))
+    }
+}
