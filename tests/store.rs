@@ -5,12 +5,22 @@
 //! that must be gone, migration bookkeeping), with plain SQL on a separate
 //! connection, as a trusted queue is checked after killing its workers.
 
+use std::collections::HashSet;
 use std::path::Path;
+use std::time::Duration;
 
-use culdesac::store::{NewController, PageRequest, Store, StoreError};
+use culdesac::store::{
+    EnqueueOptions, JobKind, JobStatus, LeaseStatus, NewController, PageRequest, Store, StoreError,
+};
 use serde_json::json;
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
 use tempfile::TempDir;
+
+/// A lease that outlives any test.
+const LONG: Duration = Duration::from_secs(60);
+/// A lease short enough to let expire, and the wait that outlasts it.
+const SHORT: Duration = Duration::from_millis(50);
+const PAST_SHORT: Duration = Duration::from_millis(80);
 
 async fn fresh() -> (TempDir, Store) {
     let dir = tempfile::tempdir().expect("temporary directory");
@@ -29,6 +39,15 @@ async fn raw(dir: &TempDir) -> SqlitePool {
 
 fn db_path(dir: &Path) -> std::path::PathBuf {
     dir.join("culdesac.db")
+}
+
+async fn enqueue(store: &Store, kind: JobKind, n: u64) -> String {
+    store
+        .enqueue(kind, &json!({ "n": n }), &EnqueueOptions::default())
+        .await
+        .expect("enqueue")
+        .job
+        .id
 }
 
 async fn count(pool: &SqlitePool, sql: &'static str) -> i64 {
@@ -72,6 +91,15 @@ async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced() {
         .await
         .unwrap();
     assert_eq!(mode, "wal");
+    // The store's connections enforce foreign keys: an event for no job fails.
+    let err = store
+        .append_event("no-such-job", "note", &json!({}))
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(err, StoreError::NotFound { entity: "job", .. }),
+        "{err:?}"
+    );
 }
 
 #[tokio::test]
@@ -174,4 +202,727 @@ async fn controllers_round_trip_and_page_newest_first() {
     let mut expected = inserted.clone();
     expected.sort_by(|a, b| (&b.created_at, &b.id).cmp(&(&a.created_at, &a.id)));
     assert_eq!([first.items, second.items].concat(), expected);
+}
+
+#[tokio::test]
+async fn jobs_are_listed_newest_first_and_filtered_by_kind() {
+    let (_dir, store) = fresh().await;
+    let mut episodes = Vec::new();
+    for i in 0..9 {
+        episodes.push(
+            store
+                .enqueue(JobKind::Episode, &json!({ "i": i }), &Default::default())
+                .await
+                .unwrap()
+                .job,
+        );
+        enqueue(&store, JobKind::Tuning, i).await;
+    }
+    let mut seen = Vec::new();
+    let mut page = PageRequest::first(4);
+    loop {
+        let got = store
+            .list_jobs(Some(JobKind::Episode), &page)
+            .await
+            .unwrap();
+        seen.extend(got.items);
+        match got.next_cursor {
+            Some(cursor) => page = PageRequest::after(4, cursor),
+            None => break,
+        }
+    }
+    episodes.sort_by(|a, b| (&b.created_at, &b.id).cmp(&(&a.created_at, &a.id)));
+    assert_eq!(seen, episodes);
+    let all = store
+        .list_jobs(None, &PageRequest::first(100))
+        .await
+        .unwrap();
+    assert_eq!(all.items.len(), 18);
+    assert!(
+        all.items
+            .windows(2)
+            .all(|w| w[0].created_at >= w[1].created_at)
+    );
+
+    let job = &seen[0];
+    assert_eq!(
+        (job.status, job.attempts, job.max_attempts),
+        (JobStatus::Queued, 0, 3)
+    );
+    assert!(!job.cancel_requested);
+    assert_eq!(store.get_job(&job.id).await.unwrap().as_ref(), Some(job));
+    assert_eq!(store.get_job("missing").await.unwrap(), None);
+}
+
+#[tokio::test]
+async fn an_idempotency_key_returns_the_first_job_and_rejects_a_different_request() {
+    let (_dir, store) = fresh().await;
+    let opts = EnqueueOptions {
+        idempotency_key: Some("client-42".into()),
+        ..Default::default()
+    };
+    let first = store
+        .enqueue(JobKind::Episode, &json!({ "seed": 1 }), &opts)
+        .await
+        .unwrap();
+    assert!(first.created);
+    let again = store
+        .enqueue(JobKind::Episode, &json!({ "seed": 1 }), &opts)
+        .await
+        .unwrap();
+    assert!(!again.created);
+    assert_eq!(again.job.id, first.job.id);
+    let err = store
+        .enqueue(JobKind::Episode, &json!({ "seed": 2 }), &opts)
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Conflict(_)), "{err:?}");
+    let jobs = store
+        .list_jobs(None, &PageRequest::first(10))
+        .await
+        .unwrap();
+    assert_eq!(jobs.items.len(), 1);
+}
+
+#[tokio::test]
+async fn active_jobs_are_counted_by_kind() {
+    let (_dir, store) = fresh().await;
+    for i in 0..3 {
+        enqueue(&store, JobKind::Episode, i).await;
+    }
+    let done = enqueue(&store, JobKind::Episode, 9).await;
+    enqueue(&store, JobKind::Tuning, 0).await;
+    store.request_cancel(&done).await.unwrap();
+    let claimed = store
+        .claim(&[JobKind::Episode], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(claimed.record.status, JobStatus::Running);
+    assert_eq!(store.count_active(JobKind::Episode).await.unwrap(), 3);
+    assert_eq!(store.count_active(JobKind::Tuning).await.unwrap(), 1);
+    assert_eq!(store.count_active(JobKind::Comparison).await.unwrap(), 0);
+}
+
+#[tokio::test]
+async fn claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds() {
+    let (_dir, store) = fresh().await;
+    let low = enqueue(&store, JobKind::Episode, 0).await;
+    let tuning = enqueue(&store, JobKind::Tuning, 1).await;
+    let high = store
+        .enqueue(
+            JobKind::Episode,
+            &json!({}),
+            &EnqueueOptions {
+                priority: 5,
+                ..Default::default()
+            },
+        )
+        .await
+        .unwrap()
+        .job
+        .id;
+    assert!(store.claim(&[], "w", LONG).await.unwrap().is_none());
+    assert!(
+        store
+            .claim(&[JobKind::Comparison], "w", LONG)
+            .await
+            .unwrap()
+            .is_none()
+    );
+    let order: Vec<String> = [
+        store.claim(&[JobKind::Episode], "w", LONG).await.unwrap(),
+        store.claim(&[JobKind::Episode], "w", LONG).await.unwrap(),
+        store.claim(&[JobKind::Episode], "w", LONG).await.unwrap(),
+    ]
+    .into_iter()
+    .flatten()
+    .map(|c| c.record.id)
+    .collect();
+    assert_eq!(order, vec![high, low]);
+    let last = store
+        .claim(&JobKind::ALL, "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(last.record.id, tuning);
+    assert_eq!((last.attempt, last.checkpoint), (1, None));
+    assert_eq!(last.record.worker.as_deref(), Some("w"));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn claims_are_exclusive_under_concurrency() {
+    let (dir, store) = fresh().await;
+    for i in 0..50 {
+        enqueue(&store, JobKind::Episode, i).await;
+    }
+    let mut claimers = Vec::new();
+    for w in 0..8 {
+        // Each claimer has its own pool of connections on the same file.
+        let own = Store::open(&db_path(dir.path())).await.unwrap();
+        claimers.push(tokio::spawn(async move {
+            let worker = format!("worker-{w}");
+            let mut mine = Vec::new();
+            while let Some(job) = own.claim(&[JobKind::Episode], &worker, LONG).await.unwrap() {
+                assert!(
+                    own.complete(&job.record.id, &job.lease_token, &json!({ "by": w }))
+                        .await
+                        .unwrap()
+                );
+                mine.push(job.record.id);
+            }
+            mine
+        }));
+    }
+    let mut all = Vec::new();
+    for claimer in claimers {
+        all.extend(claimer.await.unwrap());
+    }
+    let unique: HashSet<_> = all.iter().collect();
+    assert_eq!(
+        (all.len(), unique.len()),
+        (50, 50),
+        "every job claimed exactly once"
+    );
+    let pool = raw(&dir).await;
+    assert_eq!(count(&pool, "SELECT COUNT(*) FROM jobs WHERE status = 'completed' AND attempts = 1 AND lease_token IS NULL").await, 50);
+}
+
+#[tokio::test]
+async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write() {
+    let (_dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Episode, 0).await;
+    let stale = store
+        .claim(&[JobKind::Episode], "dead", SHORT)
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        store
+            .append_trajectory_chunk(&id, &stale.lease_token, 1, 0, 2, b"a\nb\n")
+            .await
+            .unwrap()
+    );
+    tokio::time::sleep(PAST_SHORT).await;
+    assert_eq!(store.reap_expired().await.unwrap(), 1);
+    let job = store.get_job(&id).await.unwrap().unwrap();
+    assert_eq!(
+        (job.status, job.attempts, job.lease_expires_at),
+        (JobStatus::Queued, 1, None)
+    );
+
+    let fresh_claim = store
+        .claim(&[JobKind::Episode], "alive", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(fresh_claim.attempt, 2);
+    let t = &stale.lease_token;
+    assert_eq!(
+        store.heartbeat(&id, t, LONG, None).await.unwrap(),
+        LeaseStatus::Lost
+    );
+    assert_eq!(
+        store
+            .checkpoint_generation(&id, t, &json!({}), &json!({}), &json!({}))
+            .await
+            .unwrap(),
+        None
+    );
+    assert!(
+        !store
+            .append_trajectory_chunk(&id, t, 1, 1, 1, b"c\n")
+            .await
+            .unwrap()
+    );
+    assert!(!store.complete(&id, t, &json!("stale")).await.unwrap());
+    assert!(!store.fail(&id, t, "stale").await.unwrap());
+    assert!(!store.acknowledge_cancel(&id, t).await.unwrap());
+    let controller = NewController {
+        kind: "k".into(),
+        params: json!({}),
+        source: json!("builtin"),
+    };
+    assert_eq!(
+        store
+            .complete_tuning(&id, t, &json!({}), &controller)
+            .await
+            .unwrap(),
+        None
+    );
+
+    assert!(
+        store
+            .complete(&id, &fresh_claim.lease_token, &json!("fresh"))
+            .await
+            .unwrap()
+    );
+    let job = store.get_job(&id).await.unwrap().unwrap();
+    assert_eq!(
+        (job.status, job.result),
+        (JobStatus::Completed, Some(json!("fresh")))
+    );
+    assert!(job.finished_at.is_some());
+}
+
+#[tokio::test]
+async fn heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request() {
+    let (_dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Tuning, 0).await;
+    let job = store
+        .claim(&[JobKind::Tuning], "w", SHORT)
+        .await
+        .unwrap()
+        .unwrap();
+    let first_expiry = job.record.lease_expires_at.clone().unwrap();
+    let progress =
+        json!({ "generation": 3, "generations": 50, "best_fitness": 0.9, "mean_fitness": 0.4 });
+    let status = store
+        .heartbeat(&id, &job.lease_token, LONG, Some(&progress))
+        .await
+        .unwrap();
+    assert_eq!(
+        status,
+        LeaseStatus::Held {
+            cancel_requested: false
+        }
+    );
+    let row = store.get_job(&id).await.unwrap().unwrap();
+    assert_eq!(row.progress, Some(progress.clone()));
+    assert!(row.lease_expires_at.unwrap() > first_expiry);
+    // Outlive the first lease: the extended one keeps the job.
+    tokio::time::sleep(PAST_SHORT).await;
+    assert_eq!(store.reap_expired().await.unwrap(), 0);
+    // A heartbeat without progress keeps the stored progress.
+    store
+        .heartbeat(&id, &job.lease_token, LONG, None)
+        .await
+        .unwrap();
+    assert_eq!(
+        store.get_job(&id).await.unwrap().unwrap().progress,
+        Some(progress)
+    );
+
+    assert_eq!(
+        store.request_cancel(&id).await.unwrap(),
+        Some(JobStatus::Running)
+    );
+    let status = store
+        .heartbeat(&id, &job.lease_token, LONG, None)
+        .await
+        .unwrap();
+    assert_eq!(
+        status,
+        LeaseStatus::Held {
+            cancel_requested: true
+        }
+    );
+}
+
+#[tokio::test]
+async fn a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges() {
+    let (dir, store) = fresh().await;
+    let queued = enqueue(&store, JobKind::Tuning, 0).await;
+    assert_eq!(
+        store.request_cancel(&queued).await.unwrap(),
+        Some(JobStatus::Cancelled)
+    );
+    let row = store.get_job(&queued).await.unwrap().unwrap();
+    assert!(row.cancel_requested && row.finished_at.is_some());
+    assert!(
+        store
+            .claim(&[JobKind::Tuning], "w", LONG)
+            .await
+            .unwrap()
+            .is_none()
+    );
+
+    let running = enqueue(&store, JobKind::Tuning, 1).await;
+    let job = store
+        .claim(&[JobKind::Tuning], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    let t = &job.lease_token;
+    store
+        .checkpoint_generation(
+            &running,
+            t,
+            &json!({ "generation": 1 }),
+            &json!({ "population": [1.0] }),
+            &json!({ "generation": 1 }),
+        )
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        store.request_cancel(&running).await.unwrap(),
+        Some(JobStatus::Running)
+    );
+    assert_eq!(
+        store.get_job(&running).await.unwrap().unwrap().status,
+        JobStatus::Running
+    );
+    assert!(store.acknowledge_cancel(&running, t).await.unwrap());
+    let row = store.get_job(&running).await.unwrap().unwrap();
+    assert_eq!(row.status, JobStatus::Cancelled);
+    assert_eq!(row.progress, Some(json!({ "generation": 1 })));
+    let pool = raw(&dir).await;
+    assert_eq!(
+        count(&pool, "SELECT COUNT(*) FROM job_checkpoints").await,
+        1,
+        "checkpoint kept"
+    );
+
+    // A finished job stays as it is; an unknown one is reported as such.
+    assert_eq!(
+        store.request_cancel(&running).await.unwrap(),
+        Some(JobStatus::Cancelled)
+    );
+    let done = enqueue(&store, JobKind::Episode, 2).await;
+    let job = store
+        .claim(&[JobKind::Episode], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    store
+        .complete(&done, &job.lease_token, &json!({}))
+        .await
+        .unwrap();
+    assert_eq!(
+        store.request_cancel(&done).await.unwrap(),
+        Some(JobStatus::Completed)
+    );
+    assert!(
+        !store
+            .get_job(&done)
+            .await
+            .unwrap()
+            .unwrap()
+            .cancel_requested
+    );
+    assert_eq!(store.request_cancel("missing").await.unwrap(), None);
+}
+
+#[tokio::test]
+async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts() {
+    let (_dir, store) = fresh().await;
+    let opts = EnqueueOptions {
+        max_attempts: 2,
+        ..Default::default()
+    };
+    let id = store
+        .enqueue(JobKind::Episode, &json!({}), &opts)
+        .await
+        .unwrap()
+        .job
+        .id;
+    for attempt in 1..=2 {
+        let job = store
+            .claim(&[JobKind::Episode], "crashy", SHORT)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(job.attempt, attempt);
+        tokio::time::sleep(PAST_SHORT).await;
+        assert_eq!(store.reap_expired().await.unwrap(), 1);
+    }
+    let row = store.get_job(&id).await.unwrap().unwrap();
+    assert_eq!(row.status, JobStatus::Failed);
+    let error = row.error.unwrap();
+    assert!(error.contains("attempt 2 of 2"), "{error}");
+    assert!(row.finished_at.is_some());
+    assert!(
+        store
+            .claim(&[JobKind::Episode], "w", LONG)
+            .await
+            .unwrap()
+            .is_none()
+    );
+}
+
+#[tokio::test]
+async fn a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled() {
+    let (_dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Tuning, 0).await;
+    store
+        .claim(&[JobKind::Tuning], "dead", SHORT)
+        .await
+        .unwrap()
+        .unwrap();
+    store.request_cancel(&id).await.unwrap();
+    tokio::time::sleep(PAST_SHORT).await;
+    assert_eq!(store.reap_expired().await.unwrap(), 1);
+    assert_eq!(
+        store.get_job(&id).await.unwrap().unwrap().status,
+        JobStatus::Cancelled
+    );
+}
+
+#[tokio::test]
+async fn generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash() {
+    let (_dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Tuning, 0).await;
+    let job = store
+        .claim(&[JobKind::Tuning], "w", SHORT)
+        .await
+        .unwrap()
+        .unwrap();
+    for generation in 1..=5 {
+        let event = json!({ "generation": generation, "best_fitness": generation as f64 / 10.0 });
+        let state = json!({ "generation": generation, "population": [[0.1, 0.2], [0.3, 1e-17]] });
+        let seq = store
+            .checkpoint_generation(&id, &job.lease_token, &event, &state, &event)
+            .await
+            .unwrap();
+        assert_eq!(seq, Some(generation));
+    }
+    let events = store.list_events(&id, None).await.unwrap();
+    assert_eq!(
+        events.iter().map(|e| e.seq).collect::<Vec<_>>(),
+        vec![1, 2, 3, 4, 5]
+    );
+    assert!(events.iter().all(|e| e.event_type == "generation"));
+    assert_eq!(events[4].data["best_fitness"], 0.5);
+    let tail = store.list_events(&id, Some(3)).await.unwrap();
+    assert_eq!(tail.iter().map(|e| e.seq).collect::<Vec<_>>(), vec![4, 5]);
+    assert_eq!(
+        store.get_job(&id).await.unwrap().unwrap().progress.unwrap()["generation"],
+        5
+    );
+
+    // The worker dies; the next claim resumes from generation 5.
+    tokio::time::sleep(PAST_SHORT).await;
+    store.reap_expired().await.unwrap();
+    let resumed = store
+        .claim(&[JobKind::Tuning], "w2", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    let state = resumed.checkpoint.unwrap();
+    assert_eq!(state["generation"], 5);
+    assert_eq!(state["population"][1][1], 1e-17, "floats survive exactly");
+    let note = store
+        .append_event(&id, "resumed", &json!({ "from": 5 }))
+        .await
+        .unwrap();
+    assert_eq!(note, 6);
+    assert_eq!(store.list_events("missing", None).await.unwrap(), vec![]);
+}
+
+#[tokio::test]
+async fn completing_a_tuning_job_creates_its_controller_and_links_it() {
+    let (dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Tuning, 0).await;
+    let job = store
+        .claim(&[JobKind::Tuning], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    let controller = NewController {
+        kind: "genetic_fuzzy".into(),
+        params: json!({ "weights": [0.25, 0.75] }),
+        source: json!({ "tuning_job": id }),
+    };
+    let created = store
+        .complete_tuning(
+            &id,
+            &job.lease_token,
+            &json!({ "best_fitness": 0.97 }),
+            &controller,
+        )
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(created.source, json!({ "tuning_job": id }));
+    let row = store.get_job(&id).await.unwrap().unwrap();
+    assert_eq!(row.status, JobStatus::Completed);
+    assert_eq!(row.controller_id.as_deref(), Some(created.id.as_str()));
+    assert_eq!(
+        store.get_controller(&created.id).await.unwrap(),
+        Some(created)
+    );
+
+    // A second completion (the lease is gone) stores no orphan controller.
+    assert_eq!(
+        store
+            .complete_tuning(&id, &job.lease_token, &json!({}), &controller)
+            .await
+            .unwrap(),
+        None
+    );
+    let pool = raw(&dir).await;
+    assert_eq!(count(&pool, "SELECT COUNT(*) FROM controllers").await, 1);
+}
+
+#[tokio::test]
+async fn trajectory_chunks_round_trip_in_order_while_the_episode_runs() {
+    let (_dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Episode, 0).await;
+    let job = store
+        .claim(&[JobKind::Episode], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(store.trajectory_summary(&id).await.unwrap(), None);
+    let chunk = |seq: i64| format!("{{\"t\":{seq}}}\n").repeat(3).into_bytes();
+    for seq in 0..10 {
+        assert!(
+            store
+                .append_trajectory_chunk(&id, &job.lease_token, 1, seq, 3, &chunk(seq))
+                .await
+                .unwrap()
+        );
+    }
+    // Read back in pages, as a live stream would.
+    let mut read = Vec::new();
+    loop {
+        let from = read.len() as i64;
+        let page = store.trajectory_chunks(&id, from, 4).await.unwrap();
+        if page.is_empty() {
+            break;
+        }
+        read.extend(page);
+    }
+    assert_eq!(
+        read.iter().map(|c| c.seq).collect::<Vec<_>>(),
+        (0..10).collect::<Vec<_>>()
+    );
+    assert!(
+        read.iter()
+            .all(|c| c.attempt == 1 && c.sample_count == 3 && c.bytes == chunk(c.seq))
+    );
+    let summary = store.trajectory_summary(&id).await.unwrap().unwrap();
+    assert_eq!(
+        (summary.attempt, summary.chunk_count, summary.sample_count),
+        (1, 10, 30)
+    );
+    let bytes: usize = read.iter().map(|c| c.bytes.len()).sum();
+    assert_eq!(summary.byte_count, bytes as i64);
+
+    // Gaps, repeats and foreign attempts are refused.
+    for (attempt, seq) in [(1, 11), (1, 3), (2, 10)] {
+        let err = store
+            .append_trajectory_chunk(&id, &job.lease_token, attempt, seq, 1, b"x\n")
+            .await
+            .unwrap_err();
+        assert!(
+            matches!(err, StoreError::Conflict(_)),
+            "{attempt}/{seq}: {err:?}"
+        );
+    }
+    assert_eq!(store.trajectory_chunks(&id, 9, 100).await.unwrap().len(), 1);
+    assert_eq!(
+        store.trajectory_chunks("missing", 0, 100).await.unwrap(),
+        vec![]
+    );
+}
+
+#[tokio::test]
+async fn a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks() {
+    let (dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Episode, 0).await;
+    let first = store
+        .claim(&[JobKind::Episode], "dead", SHORT)
+        .await
+        .unwrap()
+        .unwrap();
+    for seq in 0..3 {
+        store
+            .append_trajectory_chunk(&id, &first.lease_token, 1, seq, 2, b"old\nold\n")
+            .await
+            .unwrap();
+    }
+    tokio::time::sleep(PAST_SHORT).await;
+    store.reap_expired().await.unwrap();
+    let second = store
+        .claim(&[JobKind::Episode], "alive", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(second.attempt, 2);
+    assert_eq!(store.trajectory_chunks(&id, 0, 100).await.unwrap(), vec![]);
+    assert_eq!(store.trajectory_summary(&id).await.unwrap(), None);
+    for seq in 0..2 {
+        assert!(
+            store
+                .append_trajectory_chunk(&id, &second.lease_token, 2, seq, 1, b"new\n")
+                .await
+                .unwrap()
+        );
+    }
+    let chunks = store.trajectory_chunks(&id, 0, 100).await.unwrap();
+    assert_eq!(chunks.len(), 2);
+    assert!(chunks.iter().all(|c| c.attempt == 2 && c.bytes == b"new\n"));
+    assert_eq!(
+        store
+            .trajectory_summary(&id)
+            .await
+            .unwrap()
+            .unwrap()
+            .sample_count,
+        2
+    );
+    let pool = raw(&dir).await;
+    assert_eq!(
+        count(
+            &pool,
+            "SELECT COUNT(*) FROM trajectory_chunks WHERE attempt = 1"
+        )
+        .await,
+        0
+    );
+}
+
+#[tokio::test]
+async fn a_transaction_dropped_without_commit_leaves_no_half_row() {
+    let (dir, store) = fresh().await;
+    let id = enqueue(&store, JobKind::Episode, 0).await;
+    let job = store
+        .claim(&[JobKind::Episode], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    // What a process killed between the chunk and the summary would leave:
+    // the transaction is never committed.
+    let pool = raw(&dir).await;
+    {
+        let mut tx = pool.begin_with("BEGIN IMMEDIATE").await.unwrap();
+        sqlx::query("INSERT INTO trajectory_chunks (job_id, attempt, seq, sample_count, bytes) VALUES ($1, 1, 0, 5, x'00')")
+            .bind(&id)
+            .execute(&mut *tx)
+            .await
+            .unwrap();
+        drop(tx);
+    }
+    assert_eq!(store.trajectory_chunks(&id, 0, 10).await.unwrap(), vec![]);
+    assert_eq!(store.trajectory_summary(&id).await.unwrap(), None);
+    // The store carries on from where the committed state is.
+    assert!(
+        store
+            .append_trajectory_chunk(&id, &job.lease_token, 1, 0, 1, b"x\n")
+            .await
+            .unwrap()
+    );
+    assert_eq!(
+        count(&pool, "SELECT COUNT(*) FROM trajectory_chunks").await,
+        1
+    );
+    let summary: (i64, i64) = sqlx::query_as("SELECT chunk_count, sample_count FROM trajectories")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(summary, (1, 1));
+}
+
+#[test]
+fn job_kinds_and_statuses_round_trip_through_their_stored_names() {
+    for kind in JobKind::ALL {
+        assert_eq!(JobKind::from_name(kind.as_str()), Some(kind));
+    }
+    for status in JobStatus::ALL {
+        assert_eq!(JobStatus::from_name(status.as_str()), Some(status));
+    }
+    assert_eq!(JobKind::from_name("Episode"), None);
+    assert!(JobStatus::Cancelled.is_terminal() && !JobStatus::Running.is_terminal());
 }

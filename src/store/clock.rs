@@ -5,6 +5,8 @@
 //! that comparing the text compares the instants (lease expiry is such a
 //! comparison).
 
+use std::time::Duration;
+
 use serde_json::Value;
 use time::OffsetDateTime;
 use time::format_description::FormatItem;
@@ -30,6 +32,17 @@ pub(crate) fn now() -> String {
     format(OffsetDateTime::now_utc())
 }
 
+/// Leases longer than this are treated as this long (so the expiry stays a
+/// representable four-digit-year date).
+const MAX_LEASE: Duration = Duration::from_secs(100 * 365 * 24 * 3600);
+
+/// The current time and the time `lease` from now, formatted.
+pub(crate) fn now_and_after(lease: Duration) -> (String, String) {
+    let now = OffsetDateTime::now_utc();
+    let lease = time::Duration::try_from(lease.min(MAX_LEASE)).unwrap_or(time::Duration::ZERO);
+    (format(now), format(now + lease))
+}
+
 /// Serializes a JSON value for a TEXT column.
 pub(crate) fn json_text(value: &Value) -> String {
     // Serializing a `Value` to a string cannot fail (its keys are strings).
@@ -39,4 +52,12 @@ pub(crate) fn json_text(value: &Value) -> String {
 /// Parses a JSON TEXT column.
 pub(crate) fn parse_json(column: &str, text: &str) -> Result<Value, StoreError> {
     serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("{column}: {e}")))
+}
+
+/// Parses an optional JSON TEXT column.
+pub(crate) fn parse_json_opt(
+    column: &str,
+    text: Option<String>,
+) -> Result<Option<Value>, StoreError> {
+    text.map(|t| parse_json(column, &t)).transpose()
 }

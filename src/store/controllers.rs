@@ -1,7 +1,7 @@
 //! Controllers: a kind, its parameters and where they came from.
 //!
 //! Tuning jobs create controllers on completion through
-//! `Store::complete_tuning`, in the same transaction that completes the job;
+//! [`Store::complete_tuning`], in the same transaction that completes the job;
 //! [`Store::insert_controller`] is for everything else (imports, built-ins the
 //! service chooses to persist).
 

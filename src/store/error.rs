@@ -33,3 +33,12 @@ pub enum StoreError {
     #[error("migration failed: {0}")]
     Migrate(#[from] sqlx::migrate::MigrateError),
 }
+
+impl StoreError {
+    pub(crate) fn not_found(entity: &'static str, id: &str) -> Self {
+        StoreError::NotFound {
+            entity,
+            id: id.to_owned(),
+        }
+    }
+}

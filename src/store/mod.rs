@@ -29,8 +29,8 @@
 //!   yet is still held: the reaper, not the clock, takes a lease away.
 //! * **The database row is the source of truth.** In-process channels may wake
 //!   readers sooner, but a restart recovers everything from the file: running
-//!   jobs of a killed process are requeued by `Store::reap_expired` and resume
-//!   from their last checkpoint (returned by `Store::claim`).
+//!   jobs of a killed process are requeued by [`Store::reap_expired`] and resume
+//!   from their last checkpoint (returned by [`Store::claim`]).
 //!
 //! # Conventions
 //!
@@ -56,11 +56,25 @@
 //! JSON columns may become `jsonb`. Row values, `RETURNING`, `ON CONFLICT`
 //! and the text timestamps are common to both.
 
+/// The `jobs` columns that `jobs::from_row` reads, for `SELECT` and
+/// `RETURNING` lists (a macro so that `concat!` keeps the SQL `&'static str`).
+macro_rules! job_columns {
+    () => {
+        "id, kind, status, payload, result, error, progress, priority, attempts, max_attempts, \
+         cancel_requested, idempotency_key, lease_owner, lease_expires_at, controller_id, \
+         created_at, started_at, finished_at, updated_at"
+    };
+}
+
 mod clock;
 mod controllers;
 mod error;
+mod events;
+mod jobs;
+mod lease;
 mod page;
 mod scenarios;
+mod trajectories;
 
 use std::path::Path;
 use std::time::Duration;
@@ -71,8 +85,12 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 
 pub use controllers::{ControllerRecord, NewController};
 pub use error::StoreError;
+pub use events::EventRecord;
+pub use jobs::{EnqueueOptions, Enqueued, JobKind, JobRecord, JobStatus};
+pub use lease::{ClaimedJob, LeaseStatus, LeaseToken};
 pub use page::{MAX_PAGE_LIMIT, Page, PageRequest};
 pub use scenarios::ScenarioRecord;
+pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 
 /// The embedded migrations (`migrations/` at build time).
 static MIGRATOR: Migrator = sqlx::migrate!();
