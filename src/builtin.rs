@@ -39,16 +39,27 @@ fn chain(points: &[[f64; 2]]) -> Vec<ObstacleSpec> {
     points.windows(2).map(|w| seg(w[0], w[1])).collect()
 }
 
-fn scenario(name: &str, obstacles: Vec<ObstacleSpec>, start: [f64; 3], goal: [f64; 2]) -> ScenarioSpec {
+fn scenario(
+    name: &str,
+    obstacles: Vec<ObstacleSpec>,
+    start: [f64; 3],
+    goal: [f64; 2],
+) -> ScenarioSpec {
     ScenarioSpec {
         name: Some(name.to_string()),
-        world: WorldSpec { obstacles, grid: None },
+        world: WorldSpec {
+            obstacles,
+            grid: None,
+        },
         start: StartSpec {
             x: start[0],
             y: start[1],
             theta: deg(start[2]),
         },
-        goal: GoalSpec { x: goal[0], y: goal[1] },
+        goal: GoalSpec {
+            x: goal[0],
+            y: goal[1],
+        },
         goal_tolerance: None,
         robot: None,
     }
@@ -72,9 +83,14 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
         ),
         "loop" => scenario(
             "loop",
-            [
-                chain(&[[0.75, -2.0], [-2.0, -2.0], [-2.0, 2.0], [2.0, 2.0], [2.0, -2.0], [1.75, -2.0]]),
-            ]
+            [chain(&[
+                [0.75, -2.0],
+                [-2.0, -2.0],
+                [-2.0, 2.0],
+                [2.0, 2.0],
+                [2.0, -2.0],
+                [1.75, -2.0],
+            ])]
             .concat(),
             [0.0, -1.0, 88.0],
             [0.0, 4.0],
@@ -91,7 +107,13 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
         ),
         "snail" => scenario(
             "snail",
-            chain(&[[2.0, 0.5], [2.0, -2.0], [-2.0, -2.0], [-2.0, 2.0], [2.0, 2.0]]),
+            chain(&[
+                [2.0, 0.5],
+                [2.0, -2.0],
+                [-2.0, -2.0],
+                [-2.0, 2.0],
+                [2.0, 2.0],
+            ]),
             [0.3, 0.0, 95.0],
             [0.0, 5.0],
         ),
@@ -117,7 +139,12 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
             [0.0, 0.0, 45.0],
             [4.5, 7.5],
         ),
-        "long-wall" => scenario("long-wall", vec![seg([-6.0, 2.0], [2.0, 2.0])], [0.0, 0.0, 90.0], [0.0, 4.5]),
+        "long-wall" => scenario(
+            "long-wall",
+            vec![seg([-6.0, 2.0], [2.0, 2.0])],
+            [0.0, 0.0, 90.0],
+            [0.0, 4.5],
+        ),
         _ => return None,
     })
 }
@@ -132,7 +159,8 @@ mod tests {
     #[test]
     fn every_builtin_is_valid() {
         for spec in super::all() {
-            spec.build().unwrap_or_else(|e| panic!("{:?}: {e}", spec.name));
+            spec.build()
+                .unwrap_or_else(|e| panic!("{:?}: {e}", spec.name));
         }
     }
 }

@@ -180,14 +180,14 @@ impl FuzzyParams {
 pub fn region_weights(o: f64) -> [[f64; REGIONS]; SONAR_COUNT] {
     //  R    RF   F    LF   L
     [
-        [0.0, 0.0, 0.0, o, 1.0],   // S0 +90
-        [0.0, 0.0, 0.0, 1.0, o],   // S1 +50
-        [0.0, 0.0, o, 1.0, 0.0],   // S2 +30
-        [0.0, 0.0, 1.0, o, 0.0],   // S3 +10
-        [0.0, o, 1.0, 0.0, 0.0],   // S4 −10
-        [0.0, 1.0, o, 0.0, 0.0],   // S5 −30
-        [o, 1.0, 0.0, 0.0, 0.0],   // S6 −50
-        [1.0, o, 0.0, 0.0, 0.0],   // S7 −90
+        [0.0, 0.0, 0.0, o, 1.0], // S0 +90
+        [0.0, 0.0, 0.0, 1.0, o], // S1 +50
+        [0.0, 0.0, o, 1.0, 0.0], // S2 +30
+        [0.0, 0.0, 1.0, o, 0.0], // S3 +10
+        [0.0, o, 1.0, 0.0, 0.0], // S4 −10
+        [0.0, 1.0, o, 0.0, 0.0], // S5 −30
+        [o, 1.0, 0.0, 0.0, 0.0], // S6 −50
+        [1.0, o, 0.0, 0.0, 0.0], // S7 −90
     ]
 }
 
@@ -369,7 +369,9 @@ impl Flc {
     pub fn infer_preferring(&mut self, u: f64, grades: &Grades, side: i8) -> FuzzyOutput {
         let target = self.target_grades(u);
         let p = &self.params;
-        let obstacle = [grades.r, grades.rf, grades.f, grades.lf, grades.l, grades.no];
+        let obstacle = [
+            grades.r, grades.rf, grades.f, grades.lf, grades.l, grades.no,
+        ];
         let tiebreak = match side {
             s if s > 0 => Left,
             s if s < 0 => Right,
@@ -402,7 +404,11 @@ impl Flc {
             (0.0, p.speed_normal)
         };
         let omega = (steer / p.heading_time_constant).clamp(-p.max_turn_rate, p.max_turn_rate);
-        FuzzyOutput { steer, speed, omega }
+        FuzzyOutput {
+            steer,
+            speed,
+            omega,
+        }
     }
 
     #[inline]
@@ -462,7 +468,10 @@ mod tests {
 
     #[test]
     fn the_table_is_left_right_symmetric() {
-        let p = FuzzyParams { front_tiebreak: false, ..FuzzyParams::default() };
+        let p = FuzzyParams {
+            front_tiebreak: false,
+            ..FuzzyParams::default()
+        };
         let mut a = Flc::new(p);
         let mut b = Flc::new(p);
         for case in 0..50 {
@@ -491,7 +500,10 @@ mod tests {
 
     #[test]
     fn binary_grades_see_any_echo_as_full_proximity() {
-        let p = FuzzyParams { binary_grades: true, ..FuzzyParams::default() };
+        let p = FuzzyParams {
+            binary_grades: true,
+            ..FuzzyParams::default()
+        };
         let flc = Flc::new(p);
         let mut r = NONE;
         r[0] = 0.29;

@@ -18,5 +18,6 @@ pub mod robot;
 pub mod scenario;
 pub mod sim;
 pub mod store;
+pub mod tuning;
 pub mod validation;
 pub mod world;

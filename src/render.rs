@@ -40,7 +40,12 @@ impl Frame {
 }
 
 fn extent(spec: &ScenarioSpec, scenario: &Scenario, samples: &[Sample]) -> (f64, f64, f64, f64) {
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut y0, mut x1, mut y1) = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
     let mut add = |x: f64, y: f64, r: f64| {
         x0 = x0.min(x - r);
         y0 = y0.min(y - r);
@@ -95,7 +100,10 @@ pub fn draw_panel(
         left: left + 10.0 + ((width - 20.0) - (x1 - x0) * scale) / 2.0,
         top: top + caption_h + 10.0,
     };
-    let _ = writeln!(out, r##"<rect x="{left:.1}" y="{top:.1}" width="{width:.1}" height="{height:.1}" fill="#ffffff" stroke="#d0d0d0"/>"##);
+    let _ = writeln!(
+        out,
+        r##"<rect x="{left:.1}" y="{top:.1}" width="{width:.1}" height="{height:.1}" fill="#ffffff" stroke="#d0d0d0"/>"##
+    );
     for (i, line) in caption.lines().enumerate() {
         let _ = writeln!(
             out,
@@ -114,19 +122,31 @@ pub fn draw_panel(
                 let _ = writeln!(
                     out,
                     r#"<line x1="{:.2}" y1="{:.2}" x2="{:.2}" y2="{:.2}" stroke="{wall}" stroke-width="3" stroke-linecap="round"/>"#,
-                    f.x(from[0]), f.y(from[1]), f.x(to[0]), f.y(to[1])
+                    f.x(from[0]),
+                    f.y(from[1]),
+                    f.x(to[0]),
+                    f.y(to[1])
                 );
             }
             ObstacleSpec::Circle { center, radius } => {
                 let _ = writeln!(
                     out,
                     r#"<circle cx="{:.2}" cy="{:.2}" r="{:.2}" fill="{wall}"/>"#,
-                    f.x(center[0]), f.y(center[1]), f.len(*radius)
+                    f.x(center[0]),
+                    f.y(center[1]),
+                    f.len(*radius)
                 );
             }
             ObstacleSpec::Polygon { points } => {
-                let pts: Vec<String> = points.iter().map(|p| format!("{:.2},{:.2}", f.x(p[0]), f.y(p[1]))).collect();
-                let _ = writeln!(out, r#"<polygon points="{}" fill="{wall}"/>"#, pts.join(" "));
+                let pts: Vec<String> = points
+                    .iter()
+                    .map(|p| format!("{:.2},{:.2}", f.x(p[0]), f.y(p[1])))
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    r#"<polygon points="{}" fill="{wall}"/>"#,
+                    pts.join(" ")
+                );
             }
         }
     }
@@ -136,7 +156,11 @@ pub fn draw_panel(
             let _ = write!(
                 d,
                 "M{:.2} {:.2}H{:.2}V{:.2}H{:.2}Z",
-                f.x(lo.x), f.y(hi.y), f.x(hi.x), f.y(lo.y), f.x(lo.x)
+                f.x(lo.x),
+                f.y(hi.y),
+                f.x(hi.x),
+                f.y(lo.y),
+                f.x(lo.x)
             );
         }
         let _ = writeln!(out, r#"<path d="{d}" fill="{wall}"/>"#);
@@ -151,7 +175,14 @@ pub fn draw_panel(
     let _ = writeln!(
         out,
         r##"<path d="M{:.2} {:.2}L{:.2} {:.2}M{:.2} {:.2}L{:.2} {:.2}" stroke="#2e9e44" stroke-width="2"/>"##,
-        gx - 6.0, gy - 6.0, gx + 6.0, gy + 6.0, gx - 6.0, gy + 6.0, gx + 6.0, gy - 6.0
+        gx - 6.0,
+        gy - 6.0,
+        gx + 6.0,
+        gy + 6.0,
+        gx - 6.0,
+        gy + 6.0,
+        gx + 6.0,
+        gy - 6.0
     );
     // Path, one polyline per run of equal mode.
     let mut i = 0;
@@ -163,7 +194,11 @@ pub fn draw_panel(
             j += 1;
             let _ = write!(pts, " {:.2},{:.2}", f.x(samples[j].x), f.y(samples[j].y));
         }
-        let colour = if mode == Mode::Real { REAL_COLOUR } else { VIRTUAL_COLOUR };
+        let colour = if mode == Mode::Real {
+            REAL_COLOUR
+        } else {
+            VIRTUAL_COLOUR
+        };
         let _ = writeln!(
             out,
             r#"<polyline points="{pts}" fill="none" stroke="{colour}" stroke-width="2" stroke-linejoin="round"/>"#
@@ -196,7 +231,9 @@ pub fn draw_panel(
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// One caption: the name, the outcome and the main metrics.
@@ -228,8 +265,22 @@ pub fn render_svg(
         out,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}">"#
     );
-    let _ = writeln!(out, "<title>{}</title>", escape(&caption(name, outcome, metrics)).replace('\n', " — "));
-    draw_panel(&mut out, 0.0, 0.0, w, h, spec, scenario, samples, &caption(name, outcome, metrics));
+    let _ = writeln!(
+        out,
+        "<title>{}</title>",
+        escape(&caption(name, outcome, metrics)).replace('\n', " — ")
+    );
+    draw_panel(
+        &mut out,
+        0.0,
+        0.0,
+        w,
+        h,
+        spec,
+        scenario,
+        samples,
+        &caption(name, outcome, metrics),
+    );
     let _ = writeln!(
         out,
         r#"<text x="{:.0}" y="{:.0}" font-family="sans-serif" font-size="10" text-anchor="end"><tspan fill="{REAL_COLOUR}">— real target</tspan> <tspan fill="{VIRTUAL_COLOUR}">— virtual target</tspan></text>"#,

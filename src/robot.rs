@@ -46,14 +46,46 @@ pub struct SonarMount {
 
 /// ARIA's P3-DX front ring, S0 (left) to S7 (right).
 pub const P3DX_SONARS: [SonarMount; SONAR_COUNT] = [
-    SonarMount { x: 0.069, y: 0.136, heading: deg(90.0) },
-    SonarMount { x: 0.114, y: 0.119, heading: deg(50.0) },
-    SonarMount { x: 0.148, y: 0.078, heading: deg(30.0) },
-    SonarMount { x: 0.166, y: 0.027, heading: deg(10.0) },
-    SonarMount { x: 0.166, y: -0.027, heading: deg(-10.0) },
-    SonarMount { x: 0.148, y: -0.078, heading: deg(-30.0) },
-    SonarMount { x: 0.114, y: -0.119, heading: deg(-50.0) },
-    SonarMount { x: 0.069, y: -0.136, heading: deg(-90.0) },
+    SonarMount {
+        x: 0.069,
+        y: 0.136,
+        heading: deg(90.0),
+    },
+    SonarMount {
+        x: 0.114,
+        y: 0.119,
+        heading: deg(50.0),
+    },
+    SonarMount {
+        x: 0.148,
+        y: 0.078,
+        heading: deg(30.0),
+    },
+    SonarMount {
+        x: 0.166,
+        y: 0.027,
+        heading: deg(10.0),
+    },
+    SonarMount {
+        x: 0.166,
+        y: -0.027,
+        heading: deg(-10.0),
+    },
+    SonarMount {
+        x: 0.148,
+        y: -0.078,
+        heading: deg(-30.0),
+    },
+    SonarMount {
+        x: 0.114,
+        y: -0.119,
+        heading: deg(-50.0),
+    },
+    SonarMount {
+        x: 0.069,
+        y: -0.136,
+        heading: deg(-90.0),
+    },
 ];
 
 /// Overrides of the P3-DX defaults; every field is optional.
@@ -179,22 +211,58 @@ impl RobotSpec {
     pub fn build(&self) -> Result<Robot, ValidationErrors> {
         let d = Robot::default();
         let mut v = Validator::new();
-        let mut get = |value: Option<f64>, default: f64, lo: f64, hi: f64, name: &str, positive: bool| {
-            let x = value.unwrap_or(default);
-            let at = format!("/{name}");
-            if positive {
-                v.positive_up_to(x, hi, &at, name);
-            } else {
-                v.in_range(x, lo, hi, &at, name);
-            }
-            x
-        };
-        let body_radius = get(self.body_radius, d.body_radius, 0.05, 2.0, "body_radius", false);
-        let wheel_track = get(self.wheel_track, d.wheel_track, 0.05, 4.0, "wheel_track", false);
+        let mut get =
+            |value: Option<f64>, default: f64, lo: f64, hi: f64, name: &str, positive: bool| {
+                let x = value.unwrap_or(default);
+                let at = format!("/{name}");
+                if positive {
+                    v.positive_up_to(x, hi, &at, name);
+                } else {
+                    v.in_range(x, lo, hi, &at, name);
+                }
+                x
+            };
+        let body_radius = get(
+            self.body_radius,
+            d.body_radius,
+            0.05,
+            2.0,
+            "body_radius",
+            false,
+        );
+        let wheel_track = get(
+            self.wheel_track,
+            d.wheel_track,
+            0.05,
+            4.0,
+            "wheel_track",
+            false,
+        );
         let max_speed = get(self.max_speed, d.max_speed, 0.0, 5.0, "max_speed", true);
-        let max_turn_rate = get(self.max_turn_rate, d.max_turn_rate, 0.0, 20.0, "max_turn_rate", true);
-        let max_acceleration = get(self.max_acceleration, d.max_acceleration, 0.0, 50.0, "max_acceleration", true);
-        let max_deceleration = get(self.max_deceleration, d.max_deceleration, 0.0, 50.0, "max_deceleration", true);
+        let max_turn_rate = get(
+            self.max_turn_rate,
+            d.max_turn_rate,
+            0.0,
+            20.0,
+            "max_turn_rate",
+            true,
+        );
+        let max_acceleration = get(
+            self.max_acceleration,
+            d.max_acceleration,
+            0.0,
+            50.0,
+            "max_acceleration",
+            true,
+        );
+        let max_deceleration = get(
+            self.max_deceleration,
+            d.max_deceleration,
+            0.0,
+            50.0,
+            "max_deceleration",
+            true,
+        );
         let max_angular_acceleration = get(
             self.max_angular_acceleration,
             d.max_angular_acceleration,
@@ -203,12 +271,40 @@ impl RobotSpec {
             "max_angular_acceleration",
             true,
         );
-        let control_period = get(self.control_period, d.control_period, 0.01, 1.0, "control_period", false);
+        let control_period = get(
+            self.control_period,
+            d.control_period,
+            0.01,
+            1.0,
+            "control_period",
+            false,
+        );
         let min_range = get(self.min_range, d.min_range, 0.0, 1.0, "min_range", false);
         let max_range = get(self.max_range, d.max_range, 0.1, 20.0, "max_range", false);
-        let beam_width = get(self.beam_width, d.beam_width, 0.0, deg(90.0), "beam_width", false);
-        let noise_sigma = get(self.noise_sigma, d.noise_sigma, 0.0, 0.1, "noise_sigma", false);
-        let firing_interval = get(self.firing_interval, d.firing_interval, 0.001, 1.0, "firing_interval", false);
+        let beam_width = get(
+            self.beam_width,
+            d.beam_width,
+            0.0,
+            deg(90.0),
+            "beam_width",
+            false,
+        );
+        let noise_sigma = get(
+            self.noise_sigma,
+            d.noise_sigma,
+            0.0,
+            0.1,
+            "noise_sigma",
+            false,
+        );
+        let firing_interval = get(
+            self.firing_interval,
+            d.firing_interval,
+            0.001,
+            1.0,
+            "firing_interval",
+            false,
+        );
         let beam_rays = self.beam_rays.unwrap_or(d.beam_rays);
         v.check(
             (1..=MAX_BEAM_RAYS).contains(&beam_rays),
@@ -234,7 +330,13 @@ impl RobotSpec {
                 for (i, s) in list.iter().enumerate() {
                     v.in_range(s.x, -1.0, 1.0, &format!("/sonars/{i}/x"), "a sonar offset");
                     v.in_range(s.y, -1.0, 1.0, &format!("/sonars/{i}/y"), "a sonar offset");
-                    v.in_range(s.heading, -crate::geometry::PI, crate::geometry::PI, &format!("/sonars/{i}/heading"), "a sonar heading");
+                    v.in_range(
+                        s.heading,
+                        -crate::geometry::PI,
+                        crate::geometry::PI,
+                        &format!("/sonars/{i}/heading"),
+                        "a sonar heading",
+                    );
                     sonars[i] = *s;
                 }
             }
@@ -350,7 +452,10 @@ mod tests {
 
     #[test]
     fn s0_looks_left_and_s7_looks_right() {
-        let g = SonarGeometry::new(&Robot { beam_rays: 1, ..Robot::default() });
+        let g = SonarGeometry::new(&Robot {
+            beam_rays: 1,
+            ..Robot::default()
+        });
         assert!((g.directions[0] - Vector::new(0.0, 1.0)).norm() < 1e-12);
         assert!((g.directions[7] - Vector::new(0.0, -1.0)).norm() < 1e-12);
     }

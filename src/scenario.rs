@@ -94,9 +94,21 @@ impl ScenarioSpec {
         ] {
             v.in_range(value, -MAX_COORDINATE, MAX_COORDINATE, at, "a coordinate");
         }
-        v.in_range(self.start.theta, -1e3, 1e3, "/start/theta", "the start heading");
+        v.in_range(
+            self.start.theta,
+            -1e3,
+            1e3,
+            "/start/theta",
+            "the start heading",
+        );
         let goal_tolerance = self.goal_tolerance.unwrap_or(DEFAULT_GOAL_TOLERANCE);
-        v.in_range(goal_tolerance, 0.01, 10.0, "/goal_tolerance", "goal_tolerance");
+        v.in_range(
+            goal_tolerance,
+            0.01,
+            10.0,
+            "/goal_tolerance",
+            "goal_tolerance",
+        );
         let robot = match self.robot.clone().unwrap_or_default().build() {
             Ok(r) => Some(r),
             Err(e) => {
@@ -210,7 +222,10 @@ mod tests {
         )
         .unwrap_err();
         let pointers: Vec<&str> = e.0.iter().map(|f| f.pointer.as_str()).collect();
-        assert!(pointers.contains(&"/world/obstacles/0/radius"), "{pointers:?}");
+        assert!(
+            pointers.contains(&"/world/obstacles/0/radius"),
+            "{pointers:?}"
+        );
         assert!(pointers.contains(&"/robot/beam_rays"), "{pointers:?}");
     }
 }

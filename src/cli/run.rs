@@ -40,9 +40,8 @@ pub struct RunArgs {
 }
 
 pub(crate) fn parse_kind(s: &str) -> Result<ControllerKind, String> {
-    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
-        format!("unknown controller kind {s:?} (known: genetic_fuzzy, pure_fuzzy)")
-    })
+    serde_json::from_value(serde_json::Value::String(s.to_string()))
+        .map_err(|_| format!("unknown controller kind {s:?} (known: genetic_fuzzy, pure_fuzzy)"))
 }
 
 /// Reads a scenario file or a built-in.
@@ -56,29 +55,42 @@ pub(crate) fn load_scenario(path: Option<&PathBuf>, builtin: Option<&str>) -> Re
         });
     }
     let path = path.expect("clap requires a scenario or --builtin");
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     from_json_str(&text).with_context(|| format!("{} is not a valid scenario", path.display()))
 }
 
 /// Reads `--params`: either a bare params object or `{"kind", "params"}`.
-pub(crate) fn load_controller(kind: ControllerKind, params: Option<&PathBuf>) -> Result<ControllerConfig> {
+pub(crate) fn load_controller(
+    kind: ControllerKind,
+    params: Option<&PathBuf>,
+) -> Result<ControllerConfig> {
     let Some(path) = params else {
         return Ok(ControllerSpec { kind, params: None }.build()?);
     };
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let value: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
     let spec = if value.get("kind").is_some() {
         let spec: ControllerSpec = culdesac::validation::from_json_value(value)
             .with_context(|| format!("{} is not a controller file", path.display()))?;
         if spec.kind != kind && kind != ControllerKind::GeneticFuzzy {
-            bail!("--controller {} disagrees with the file's kind {}", kind.as_str(), spec.kind.as_str());
+            bail!(
+                "--controller {} disagrees with the file's kind {}",
+                kind.as_str(),
+                spec.kind.as_str()
+            );
         }
         spec
     } else {
-        ControllerSpec { kind, params: Some(value) }
+        ControllerSpec {
+            kind,
+            params: Some(value),
+        }
     };
-    spec.build().with_context(|| format!("invalid parameters in {}", path.display()))
+    spec.build()
+        .with_context(|| format!("invalid parameters in {}", path.display()))
 }
 
 pub fn run(args: RunArgs) -> Result<ExitCode> {
@@ -90,10 +102,17 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     }
     let mut controller = config.instantiate();
     let mut samples: Vec<Sample> = Vec::new();
-    let report = sim::run_episode(&scenario, controller.as_mut(), args.seed, args.max_steps, &mut samples);
+    let report = sim::run_episode(
+        &scenario,
+        controller.as_mut(),
+        args.seed,
+        args.max_steps,
+        &mut samples,
+    );
     if let Some(path) = &args.trajectory {
         let mut out = std::io::BufWriter::new(
-            std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?,
         );
         for s in &samples {
             serde_json::to_writer(&mut out, s)?;
@@ -102,7 +121,14 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         out.flush()?;
     }
     if let Some(path) = &args.svg {
-        let svg = culdesac::render::render_svg(&spec, &scenario, &samples, report.outcome, &report.metrics, None);
+        let svg = culdesac::render::render_svg(
+            &spec,
+            &scenario,
+            &samples,
+            report.outcome,
+            &report.metrics,
+            None,
+        );
         std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))?;
     }
     let outcome = report.outcome.expect("nothing stops a CLI run early");

@@ -236,7 +236,13 @@ impl Controller for GeneticFuzzy {
 
         if self.mode == Mode::Virtual {
             let desired = desired_bearing(&g, self.sense, &self.bearings);
-            self.delta = shift_toward(self.delta, heading, real_bearing, desired, p.shift_rate * obs.dt);
+            self.delta = shift_toward(
+                self.delta,
+                heading,
+                real_bearing,
+                desired,
+                p.shift_rate * obs.dt,
+            );
             self.episode_max_shift = self.episode_max_shift.max(self.delta.abs());
             let (wall_front, _) = wall_side(&g, self.sense);
             let way_free = g.f < p.trigger_front && wall_front < p.trigger_side_front;
@@ -254,7 +260,11 @@ impl Controller for GeneticFuzzy {
         }
 
         let target_angle = wrap_angle(real_bearing + self.delta - heading);
-        let prefer = if self.mode == Mode::Virtual { self.sense } else { 0 };
+        let prefer = if self.mode == Mode::Virtual {
+            self.sense
+        } else {
+            0
+        };
         let out = self.flc.infer_preferring(target_angle, &g, prefer);
         Decision {
             v: out.speed,
@@ -262,7 +272,11 @@ impl Controller for GeneticFuzzy {
             telemetry: Telemetry {
                 grades: g,
                 mode: self.mode,
-                sense: if self.mode == Mode::Virtual { self.sense } else { 0 },
+                sense: if self.mode == Mode::Virtual {
+                    self.sense
+                } else {
+                    0
+                },
                 delta: self.delta,
                 turn_sum: self.turn_sum,
                 target_angle,

@@ -11,7 +11,9 @@ mod genetic_fuzzy;
 mod pure_fuzzy;
 pub mod wall_follow;
 
-pub use genetic_fuzzy::{GeneticFuzzy, LeaveRule, NavigatorParams, SWITCHING_BOUNDS, SwitchingParams};
+pub use genetic_fuzzy::{
+    GeneticFuzzy, LeaveRule, NavigatorParams, SWITCHING_BOUNDS, SwitchingParams,
+};
 pub use pure_fuzzy::{PureFuzzy, PureFuzzyParams};
 
 use crate::fuzzy::Grades;
@@ -210,7 +212,10 @@ mod tests {
     #[test]
     fn a_kind_without_params_gets_the_defaults() {
         let c = spec(r#"{"kind":"genetic_fuzzy"}"#).build().unwrap();
-        assert_eq!(c, ControllerConfig::GeneticFuzzy(NavigatorParams::default()));
+        assert_eq!(
+            c,
+            ControllerConfig::GeneticFuzzy(NavigatorParams::default())
+        );
     }
 
     #[test]
@@ -232,9 +237,11 @@ mod tests {
 
     #[test]
     fn a_config_round_trips_through_its_spec() {
-        let c = spec(r#"{"kind":"genetic_fuzzy","params":{"switching":{"leave_rule":"heading_only"}}}"#)
-            .build()
-            .unwrap();
+        let c = spec(
+            r#"{"kind":"genetic_fuzzy","params":{"switching":{"leave_rule":"heading_only"}}}"#,
+        )
+        .build()
+        .unwrap();
         assert_eq!(c.to_spec().build().unwrap(), c);
     }
 }

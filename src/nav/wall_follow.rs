@@ -58,13 +58,24 @@ pub fn desired_bearing(grades: &Grades, sense: i8, b: &ShiftBearings) -> f64 {
     if den <= 0.0 {
         return 0.0;
     }
-    weights.iter().zip(bearings).map(|(w, u)| w * u).sum::<f64>() / den
+    weights
+        .iter()
+        .zip(bearings)
+        .map(|(w, u)| w * u)
+        .sum::<f64>()
+        / den
 }
 
 /// Moves δ so that the virtual bearing `real_bearing + δ` approaches
 /// `heading + desired`, by at most `max_step`. Returns the new δ (unwrapped).
 #[inline]
-pub fn shift_toward(delta: f64, heading: f64, real_bearing: f64, desired: f64, max_step: f64) -> f64 {
+pub fn shift_toward(
+    delta: f64,
+    heading: f64,
+    real_bearing: f64,
+    desired: f64,
+    max_step: f64,
+) -> f64 {
     let err = wrap_angle(heading + desired - (real_bearing + delta));
     delta + err.clamp(-max_step, max_step)
 }
@@ -83,14 +94,20 @@ mod tests {
 
     #[test]
     fn a_wall_ahead_turns_away_in_the_shift_sense() {
-        let g = Grades { f: 1.0, ..Grades::default() };
+        let g = Grades {
+            f: 1.0,
+            ..Grades::default()
+        };
         assert!((desired_bearing(&g, 1, &B) - deg(90.0)).abs() < 1e-12);
         assert!((desired_bearing(&g, -1, &B) + deg(90.0)).abs() < 1e-12);
     }
 
     #[test]
     fn a_lost_wall_turns_back_toward_it() {
-        let g = Grades { no: 1.0, ..Grades::default() };
+        let g = Grades {
+            no: 1.0,
+            ..Grades::default()
+        };
         assert!((desired_bearing(&g, 1, &B) + deg(45.0)).abs() < 1e-12);
     }
 

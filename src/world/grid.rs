@@ -77,7 +77,10 @@ mod tests {
     use super::*;
 
     fn cells(rects: &[(usize, usize, usize, usize)]) -> usize {
-        rects.iter().map(|(t, b, c0, c1)| (b - t + 1) * (c1 - c0)).sum()
+        rects
+            .iter()
+            .map(|(t, b, c0, c1)| (b - t + 1) * (c1 - c0))
+            .sum()
     }
 
     #[test]
@@ -85,7 +88,11 @@ mod tests {
         let rows = ["##.##", "##.##", "#####", "....#"];
         let bytes: Vec<&[u8]> = rows.iter().map(|r| r.as_bytes()).collect();
         let rects = merge_occupied_runs(&bytes);
-        let occupied = rows.iter().flat_map(|r| r.bytes()).filter(|&b| b == b'#').count();
+        let occupied = rows
+            .iter()
+            .flat_map(|r| r.bytes())
+            .filter(|&b| b == b'#')
+            .count();
         assert_eq!(cells(&rects), occupied);
         assert_eq!(rects.len(), 4);
         for (r, row) in bytes.iter().enumerate() {

@@ -92,13 +92,19 @@ pub(super) fn validate(spec: &WorldSpec) -> Result<(), ValidationErrors> {
 
 fn polygon(v: &mut Validator, points: &[[f64; 2]], at: &str) {
     if points.len() < 3 {
-        v.error(at, format!("a polygon needs at least 3 points, got {}", points.len()));
+        v.error(
+            at,
+            format!("a polygon needs at least 3 points, got {}", points.len()),
+        );
         return;
     }
     if points.len() > MAX_POLYGON_POINTS {
         v.error(
             at,
-            format!("a polygon has at most {MAX_POLYGON_POINTS} points, got {}", points.len()),
+            format!(
+                "a polygon has at most {MAX_POLYGON_POINTS} points, got {}",
+                points.len()
+            ),
         );
         return;
     }
@@ -115,7 +121,10 @@ fn polygon(v: &mut Validator, points: &[[f64; 2]], at: &str) {
         if pts[k] == pts[(k + 1) % n] {
             v.error(
                 format!("{at}/{}", (k + 1) % n),
-                format!("point {} repeats point {k}: a polygon's edges must have length", (k + 1) % n),
+                format!(
+                    "point {} repeats point {k}: a polygon's edges must have length",
+                    (k + 1) % n
+                ),
             );
             return;
         }
@@ -168,7 +177,13 @@ fn polygon(v: &mut Validator, points: &[[f64; 2]], at: &str) {
 /// Validates a grid; returns an upper bound on the primitives it becomes.
 fn grid_cells(v: &mut Validator, grid: &GridSpec) -> usize {
     let at = "/grid";
-    v.in_range(grid.cell, MIN_GRID_CELL, MAX_GRID_CELL, &format!("{at}/cell"), "the cell size");
+    v.in_range(
+        grid.cell,
+        MIN_GRID_CELL,
+        MAX_GRID_CELL,
+        &format!("{at}/cell"),
+        "the cell size",
+    );
     point(v, grid.origin, &format!("{at}/origin"));
     let rows = grid.rows.len();
     if rows == 0 {
@@ -193,7 +208,10 @@ fn grid_cells(v: &mut Validator, grid: &GridSpec) -> usize {
         if row.len() != cols {
             v.error(
                 format!("{at}/rows/{r}"),
-                format!("row {r} has {} cells but row 0 has {cols}: all rows must be equally long", row.len()),
+                format!(
+                    "row {r} has {} cells but row 0 has {cols}: all rows must be equally long",
+                    row.len()
+                ),
             );
             return 0;
         }
@@ -201,7 +219,9 @@ fn grid_cells(v: &mut Validator, grid: &GridSpec) -> usize {
             let ch = row[c..].chars().next().unwrap_or('?');
             v.error(
                 format!("{at}/rows/{r}"),
-                format!("row {r}, column {c}: unknown cell {ch:?} (use '#' for occupied, '.' for free)"),
+                format!(
+                    "row {r}, column {c}: unknown cell {ch:?} (use '#' for occupied, '.' for free)"
+                ),
             );
             return 0;
         }
@@ -230,7 +250,11 @@ mod tests {
         let spec: WorldSpec = serde_json::from_str(json).unwrap();
         match validate(&spec) {
             Ok(()) => vec![],
-            Err(e) => e.0.into_iter().map(|e| format!("{} {}", e.pointer, e.message)).collect(),
+            Err(e) => {
+                e.0.into_iter()
+                    .map(|e| format!("{} {}", e.pointer, e.message))
+                    .collect()
+            }
         }
     }
 
@@ -238,20 +262,32 @@ mod tests {
     fn a_bowtie_polygon_is_rejected_as_not_simple() {
         let e = errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,1],[1,0],[0,1]]}]}"#);
         assert_eq!(e.len(), 1);
-        assert!(e[0].starts_with("/obstacles/0/points") && e[0].contains("not simple"), "{e:?}");
+        assert!(
+            e[0].starts_with("/obstacles/0/points") && e[0].contains("not simple"),
+            "{e:?}"
+        );
     }
 
     #[test]
     fn either_winding_is_accepted() {
-        assert!(errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,0],[1,1],[0,1]]}]}"#).is_empty());
-        assert!(errors(r#"{"obstacles":[{"type":"polygon","points":[[0,1],[1,1],[1,0],[0,0]]}]}"#).is_empty());
+        assert!(
+            errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,0],[1,1],[0,1]]}]}"#)
+                .is_empty()
+        );
+        assert!(
+            errors(r#"{"obstacles":[{"type":"polygon","points":[[0,1],[1,1],[1,0],[0,0]]}]}"#)
+                .is_empty()
+        );
     }
 
     #[test]
     fn collinear_and_two_point_polygons_are_rejected() {
         let e = errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,0],[2,0]]}]}"#);
         assert!(e[0].starts_with("/obstacles/0/points"), "{e:?}");
-        assert!(e[0].contains("degenerate") || e[0].contains("folds back"), "{e:?}");
+        assert!(
+            e[0].contains("degenerate") || e[0].contains("folds back"),
+            "{e:?}"
+        );
         let e = errors(r#"{"obstacles":[{"type":"polygon","points":[[0,0],[1,0]]}]}"#);
         assert!(e[0].contains("at least 3"), "{e:?}");
     }
@@ -265,7 +301,10 @@ mod tests {
     #[test]
     fn grid_rows_of_unequal_length_or_unknown_characters_are_rejected() {
         let e = errors(r#"{"grid":{"cell":0.1,"origin":[0,0],"rows":["..#","..##"]}}"#);
-        assert!(e[0].starts_with("/grid/rows/1 ") && e[0].contains("equally long"), "{e:?}");
+        assert!(
+            e[0].starts_with("/grid/rows/1 ") && e[0].contains("equally long"),
+            "{e:?}"
+        );
         let e = errors(r#"{"grid":{"cell":0.1,"origin":[0,0],"rows":["..x"]}}"#);
         assert!(e[0].contains("unknown cell 'x'"), "{e:?}");
     }
