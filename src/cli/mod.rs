@@ -2,6 +2,7 @@
 //! configuration handed to the core (`run`, `tune`) or the service (`serve`).
 
 mod run;
+mod tune;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,6 +19,8 @@ pub struct Cli {
 enum Command {
     /// Run one episode and print `{"outcome": ..., "metrics": {...}}` on stdout.
     Run(run::RunArgs),
+    /// Tune the navigator's parameters with the GA and write a controller file.
+    Tune(tune::TuneArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -25,6 +28,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Tune(args) => tune::tune(args),
     };
     match result {
         Ok(code) => code,

@@ -60,6 +60,19 @@ pub(crate) fn load_scenario(path: Option<&PathBuf>, builtin: Option<&str>) -> Re
     from_json_str(&text).with_context(|| format!("{} is not a valid scenario", path.display()))
 }
 
+/// A controller file as `culdesac tune` writes it.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ControllerFile {
+    kind: ControllerKind,
+    #[serde(default)]
+    params: Option<serde_json::Value>,
+    /// How it was tuned (informational).
+    #[serde(default)]
+    #[allow(dead_code)]
+    tuning: Option<serde_json::Value>,
+}
+
 /// Reads `--params`: either a bare params object or `{"kind", "params"}`.
 pub(crate) fn load_controller(
     kind: ControllerKind,
@@ -73,8 +86,12 @@ pub(crate) fn load_controller(
     let value: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
     let spec = if value.get("kind").is_some() {
-        let spec: ControllerSpec = culdesac::validation::from_json_value(value)
+        let file: ControllerFile = culdesac::validation::from_json_value(value)
             .with_context(|| format!("{} is not a controller file", path.display()))?;
+        let spec = ControllerSpec {
+            kind: file.kind,
+            params: file.params,
+        };
         if spec.kind != kind && kind != ControllerKind::GeneticFuzzy {
             bail!(
                 "--controller {} disagrees with the file's kind {}",

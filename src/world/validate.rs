@@ -170,7 +170,6 @@ fn polygon(v: &mut Validator, points: &[[f64; 2]], at: &str) {
         .sum();
     if area2.abs() < 1e-12 {
         v.error(at, "the polygon is degenerate: its area is zero");
-        return;
     }
 }
 
