@@ -13,6 +13,11 @@
 //! | `long-wall` | Fig. 7c | an 8 m wall across the start–goal line, off centre |
 //!
 //! Walls are thin segments except the convex box, which is a polygon.
+//!
+//! Besides the paper's worlds, `trap-N` (any `N` in 0..=9999) names a
+//! generated cul-de-sac ([`generated_trap`]): a U of random width, depth and
+//! tilt between the start and the goal, the same for the same `N`. The GA's
+//! training sets use them so that tuning is not fitted to the paper's nine.
 
 use crate::geometry::deg;
 use crate::scenario::{GoalSpec, ScenarioSpec, StartSpec};
@@ -145,8 +150,53 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
             [0.0, 0.0, 90.0],
             [0.0, 4.5],
         ),
-        _ => return None,
+        other => {
+            let n: u64 = other.strip_prefix("trap-")?.parse().ok()?;
+            return (n <= MAX_TRAP).then(|| generated_trap(n));
+        }
     })
+}
+
+/// Largest `N` of a generated `trap-N`.
+pub const MAX_TRAP: u64 = 9_999;
+
+/// A generated U-shaped cul-de-sac, `trap-N`: mouth toward the start, the goal
+/// behind its closed end; width 1.2–3 m, depth 1–3 m, tilt ±25°, lateral
+/// offset ±0.6 m, start heading ±10° off the goal line. Deterministic in `n`.
+pub fn generated_trap(n: u64) -> ScenarioSpec {
+    use rand_chacha::ChaCha8Rng;
+    use rand_core::{Rng, SeedableRng};
+    let mut rng = ChaCha8Rng::seed_from_u64(0x7_2a9 ^ n);
+    let mut uniform =
+        |lo: f64, hi: f64| lo + (hi - lo) * ((rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
+    let width = uniform(1.2, 3.0);
+    let depth = uniform(1.0, 3.0);
+    let tilt = deg(uniform(-25.0, 25.0));
+    let offset = uniform(-0.6, 0.6);
+    let mouth = uniform(1.0, 1.6);
+    let heading = deg(90.0 + uniform(-10.0, 10.0));
+    let (s, c) = crate::geometry::sin_cos(tilt);
+    // The U in its own frame (mouth toward −y at y = mouth), then tilted about its mouth centre.
+    let local = [
+        [-width / 2.0, mouth],
+        [-width / 2.0, mouth + depth],
+        [width / 2.0, mouth + depth],
+        [width / 2.0, mouth],
+    ];
+    let place = |p: [f64; 2]| {
+        let (x, y) = (p[0], p[1] - mouth);
+        [offset + c * x - s * y, mouth + s * x + c * y]
+    };
+    let points: Vec<[f64; 2]> = local.iter().map(|p| place(*p)).collect();
+    let goal_y = mouth + depth + uniform(1.0, 2.0);
+    let mut spec = scenario(
+        &format!("trap-{n}"),
+        chain(&points),
+        [0.0, 0.0, 0.0],
+        [0.0, goal_y],
+    );
+    spec.start.theta = heading;
+    spec
 }
 
 /// Every built-in scenario, in the paper's order.
@@ -156,6 +206,17 @@ pub fn all() -> Vec<ScenarioSpec> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn generated_traps_are_valid_and_repeatable() {
+        for n in 0..200 {
+            let a = super::builtin(&format!("trap-{n}")).unwrap();
+            a.build().unwrap_or_else(|e| panic!("trap-{n}: {e}"));
+            assert_eq!(Some(a), super::builtin(&format!("trap-{n}")));
+        }
+        assert!(super::builtin("trap-10000").is_none());
+        assert!(super::builtin("trap-x").is_none());
+    }
+
     #[test]
     fn every_builtin_is_valid() {
         for spec in super::all() {

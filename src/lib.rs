@@ -9,6 +9,7 @@
 //! for the invariants.
 
 pub mod builtin;
+pub mod compare;
 pub mod fuzzy;
 pub mod ga;
 pub mod geometry;

@@ -290,3 +290,51 @@ pub fn render_svg(
     out.push_str("</svg>\n");
     out
 }
+
+/// One panel of a grid picture.
+pub struct GridCell<'a> {
+    /// The scenario as written.
+    pub spec: &'a ScenarioSpec,
+    /// The built scenario.
+    pub scenario: &'a Scenario,
+    /// The run's samples.
+    pub samples: &'a [Sample],
+    /// Two lines: a title and a metrics line.
+    pub caption: String,
+}
+
+/// A grid of panels, `columns` wide, filled row by row (a comparison: rows
+/// are scenarios, columns controllers).
+pub fn render_grid(cells: &[GridCell<'_>], columns: usize) -> String {
+    let columns = columns.max(1);
+    let rows = cells.len().div_ceil(columns).max(1);
+    let (pw, ph) = (360.0, 380.0);
+    let (w, h) = (pw * columns as f64, ph * rows as f64 + 24.0);
+    let mut out = String::with_capacity(64 * 1024 * cells.len().max(1));
+    let _ = writeln!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}">"#
+    );
+    for (i, cell) in cells.iter().enumerate() {
+        let (r, c) = (i / columns, i % columns);
+        draw_panel(
+            &mut out,
+            c as f64 * pw,
+            r as f64 * ph,
+            pw,
+            ph,
+            cell.spec,
+            cell.scenario,
+            cell.samples,
+            &cell.caption,
+        );
+    }
+    let _ = writeln!(
+        out,
+        r#"<text x="{:.0}" y="{:.0}" font-family="sans-serif" font-size="11" text-anchor="end"><tspan fill="{REAL_COLOUR}">— real target</tspan> <tspan fill="{VIRTUAL_COLOUR}">— virtual target / wall following</tspan></text>"#,
+        w - 10.0,
+        h - 8.0
+    );
+    out.push_str("</svg>\n");
+    out
+}

@@ -1,6 +1,7 @@
 //! The `culdesac` command line: argument parsing with clap, then a validated
 //! configuration handed to the core (`run`, `tune`) or the service (`serve`).
 
+mod compare;
 mod run;
 mod tune;
 
@@ -21,6 +22,8 @@ enum Command {
     Run(run::RunArgs),
     /// Tune the navigator's parameters with the GA and write a controller file.
     Tune(tune::TuneArgs),
+    /// Run controllers × scenarios × seeds and print the comparison table.
+    Compare(compare::CompareArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -29,6 +32,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => run::run(args),
         Command::Tune(args) => tune::tune(args),
+        Command::Compare(args) => compare::run(args),
     };
     match result {
         Ok(code) => code,

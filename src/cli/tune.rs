@@ -50,23 +50,28 @@ pub struct TuneArgs {
     threads: Option<usize>,
 }
 
+/// Reads a JSON file holding one scenario or an array of scenarios.
+pub(crate) fn read_scenario_list(path: &Path) -> Result<Vec<ScenarioSpec>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let list = match value {
+        serde_json::Value::Array(items) => items,
+        one => vec![one],
+    };
+    list.into_iter()
+        .enumerate()
+        .map(|(i, v)| {
+            culdesac::validation::from_json_value(v)
+                .with_context(|| format!("scenario {i} of {}", path.display()))
+        })
+        .collect()
+}
+
 fn load_scenarios(args: &TuneArgs) -> Result<(Vec<String>, Vec<Scenario>)> {
     let specs: Vec<ScenarioSpec> = if let Some(path) = &args.scenarios {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let value: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not JSON", path.display()))?;
-        let list = match value {
-            serde_json::Value::Array(items) => items,
-            one => vec![one],
-        };
-        list.into_iter()
-            .enumerate()
-            .map(|(i, v)| {
-                culdesac::validation::from_json_value(v)
-                    .with_context(|| format!("scenario {i} of {}", path.display()))
-            })
-            .collect::<Result<_>>()?
+        read_scenario_list(path)?
     } else {
         args.builtin
             .iter()

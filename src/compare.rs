@@ -1,0 +1,166 @@
+//! Comparisons: every controller on every scenario over several seeds, as one
+//! table (paper §3.2: the navigator against the methods it claims to beat).
+//!
+//! Runs are independent, so they go to a rayon pool; results are collected
+//! in (controller, scenario, seed) order, so the table is the same on any
+//! thread count. Each row aggregates the runs of one controller on one
+//! scenario:
+//!
+//! - `success_rate`: fraction of runs that reached the goal;
+//! - `failures`: runs per failure outcome;
+//! - `mean_time_s`, `mean_path_length_m`, `total_turn_rad`: means over the
+//!   **successful** runs (null when none succeeded);
+//! - `min_clearance_m`: the smallest clearance over all runs;
+//! - `mean_score`: the tuning fitness's episode score ([`crate::tuning::episode_score`]), over all runs.
+
+use crate::nav::ControllerConfig;
+use crate::scenario::Scenario;
+use crate::sim::{EpisodeReport, Outcome, run_episode};
+use crate::tuning::episode_score;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One controller × scenario cell of a comparison.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ComparisonRow {
+    /// The controller's label.
+    pub controller: String,
+    /// The scenario's label.
+    pub scenario: String,
+    /// Runs (one per seed).
+    pub runs: usize,
+    /// Fraction of runs that reached the goal.
+    pub success_rate: f64,
+    /// Failed runs by outcome (`collision`, `stall`, `limit_cycle`, `timeout`).
+    pub failures: BTreeMap<String, usize>,
+    /// Mean simulated time of the successful runs, seconds.
+    pub mean_time_s: Option<f64>,
+    /// Mean path length of the successful runs, metres.
+    pub mean_path_length_m: Option<f64>,
+    /// Mean Σ|Δθ| of the successful runs, radians.
+    pub total_turn_rad: Option<f64>,
+    /// Smallest body clearance over all runs, metres.
+    pub min_clearance_m: f64,
+    /// Mean episode score (higher is better).
+    pub mean_score: f64,
+}
+
+/// Runs every controller on every scenario with every seed on `pool`.
+pub fn compare(
+    scenarios: &[(String, Scenario)],
+    controllers: &[(String, ControllerConfig)],
+    seeds: &[u64],
+    max_steps: u64,
+    pool: &rayon::ThreadPool,
+) -> Vec<ComparisonRow> {
+    let jobs: Vec<(usize, usize, u64)> = (0..controllers.len())
+        .flat_map(|c| {
+            (0..scenarios.len()).flat_map(move |s| seeds.iter().map(move |&seed| (c, s, seed)))
+        })
+        .collect();
+    let reports: Vec<EpisodeReport> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(c, s, seed)| {
+                let mut controller = controllers[c].1.instantiate();
+                run_episode(
+                    &scenarios[s].1,
+                    controller.as_mut(),
+                    seed,
+                    max_steps,
+                    &mut (),
+                )
+            })
+            .collect()
+    });
+    let mut rows = Vec::new();
+    for (c, (controller, _)) in controllers.iter().enumerate() {
+        for (s, (scenario_name, scenario)) in scenarios.iter().enumerate() {
+            let runs: Vec<&EpisodeReport> = jobs
+                .iter()
+                .zip(&reports)
+                .filter(|((jc, js, _), _)| *jc == c && *js == s)
+                .map(|(_, r)| r)
+                .collect();
+            rows.push(aggregate(controller, scenario_name, scenario, &runs));
+        }
+    }
+    rows
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
+fn aggregate(
+    controller: &str,
+    scenario_name: &str,
+    scenario: &Scenario,
+    runs: &[&EpisodeReport],
+) -> ComparisonRow {
+    let d0 = (scenario.goal - scenario.start.position()).norm();
+    let ok: Vec<&&EpisodeReport> = runs
+        .iter()
+        .filter(|r| r.outcome == Some(Outcome::ReachedGoal))
+        .collect();
+    let mut failures = BTreeMap::new();
+    for r in runs {
+        if let Some(o) = r.outcome.filter(|o| *o != Outcome::ReachedGoal) {
+            *failures.entry(o.as_str().to_string()).or_insert(0) += 1;
+        }
+    }
+    ComparisonRow {
+        controller: controller.to_string(),
+        scenario: scenario_name.to_string(),
+        runs: runs.len(),
+        success_rate: if runs.is_empty() {
+            0.0
+        } else {
+            ok.len() as f64 / runs.len() as f64
+        },
+        failures,
+        mean_time_s: mean(ok.iter().map(|r| r.metrics.time_s)),
+        mean_path_length_m: mean(ok.iter().map(|r| r.metrics.path_length_m)),
+        total_turn_rad: mean(ok.iter().map(|r| r.metrics.total_turn_rad)),
+        min_clearance_m: runs
+            .iter()
+            .map(|r| r.metrics.min_clearance_m)
+            .fold(f64::INFINITY, f64::min),
+        mean_score: mean(runs.iter().map(|r| episode_score(r, d0))).unwrap_or(0.0),
+    }
+}
+
+/// The rows as a Markdown table, one line per controller × scenario.
+pub fn markdown(rows: &[ComparisonRow]) -> String {
+    let mut out = String::from(
+        "| controller | scenario | runs | success | failures | time (s) | path (m) | turn (°) | min clearance (m) | score |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let opt =
+        |x: Option<f64>, scale: f64| x.map_or("–".to_string(), |v| format!("{:.1}", v * scale));
+    for r in rows {
+        let failures = if r.failures.is_empty() {
+            "–".to_string()
+        } else {
+            r.failures
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        out.push_str(&format!(
+            "| {} | {} | {} | {:.0}% | {} | {} | {} | {} | {:.3} | {:.1} |\n",
+            r.controller,
+            r.scenario,
+            r.runs,
+            100.0 * r.success_rate,
+            failures,
+            opt(r.mean_time_s, 1.0),
+            opt(r.mean_path_length_m, 1.0),
+            opt(r.total_turn_rad, 180.0 / std::f64::consts::PI),
+            r.min_clearance_m,
+            r.mean_score
+        ));
+    }
+    out
+}
