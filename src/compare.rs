@@ -131,9 +131,31 @@ fn aggregate(
     }
 }
 
-/// The rows as a Markdown table, one line per controller × scenario.
+/// The rows as Markdown: a per-controller summary, then one line per
+/// controller × scenario.
 pub fn markdown(rows: &[ComparisonRow]) -> String {
-    let mut out = String::from(
+    let mut out =
+        String::from("| controller | runs | reached the goal | mean score |\n|---|---|---|---|\n");
+    let mut labels: Vec<&str> = Vec::new();
+    for r in rows {
+        if !labels.contains(&r.controller.as_str()) {
+            labels.push(&r.controller);
+        }
+    }
+    for label in labels {
+        let mine: Vec<&ComparisonRow> = rows.iter().filter(|r| r.controller == label).collect();
+        let runs: usize = mine.iter().map(|r| r.runs).sum();
+        let reached: f64 = mine.iter().map(|r| r.success_rate * r.runs as f64).sum();
+        let score: f64 = mine.iter().map(|r| r.mean_score * r.runs as f64).sum();
+        out.push_str(&format!(
+            "| {label} | {runs} | {:.0} ({:.0}%) | {:.1} |\n",
+            reached,
+            100.0 * reached / runs.max(1) as f64,
+            score / runs.max(1) as f64
+        ));
+    }
+    out.push('\n');
+    out.push_str(
         "| controller | scenario | runs | success | failures | time (s) | path (m) | turn (°) | min clearance (m) | score |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let opt =

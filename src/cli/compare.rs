@@ -37,6 +37,9 @@ pub struct CompareArgs {
     /// Write a grid of trajectories (rows scenarios, columns controllers; first seed).
     #[arg(long)]
     svg: Option<PathBuf>,
+    /// Robot overrides applied to every scenario, as JSON (e.g. '{"beam_rays": 1}').
+    #[arg(long)]
+    robot_json: Option<String>,
     /// Worker threads (default: all cores). The table does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
@@ -64,6 +67,7 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
     if let Some(path) = &args.scenarios {
         specs.extend(super::tune::read_scenario_list(path)?);
     }
+    super::run::apply_robot(&mut specs, args.robot_json.as_deref())?;
     let scenarios: Vec<(String, Scenario)> = specs
         .iter()
         .enumerate()

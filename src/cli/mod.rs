@@ -24,6 +24,11 @@ enum Command {
     Tune(tune::TuneArgs),
     /// Run controllers × scenarios × seeds and print the comparison table.
     Compare(compare::CompareArgs),
+    /// Print a built-in scenario (a paper world or `trap-N`) as JSON, ready to edit and `run`.
+    Scenario {
+        /// open, corner, u, loop, recursive-u, snail, dead-end, convex-concave, long-wall, or trap-N.
+        name: String,
+    },
 }
 
 /// Parses the arguments and runs the command.
@@ -33,6 +38,10 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run::run(args),
         Command::Tune(args) => tune::tune(args),
         Command::Compare(args) => compare::run(args),
+        Command::Scenario { name } => run::load_scenario(None, Some(&name)).and_then(|spec| {
+            println!("{}", serde_json::to_string_pretty(&spec)?);
+            Ok(ExitCode::SUCCESS)
+        }),
     };
     match result {
         Ok(code) => code,

@@ -44,6 +44,18 @@ pub(crate) fn parse_kind(s: &str) -> Result<ControllerKind, String> {
         .map_err(|_| format!("unknown controller kind {s:?} (known: genetic_fuzzy, pure_fuzzy)"))
 }
 
+/// Applies `--robot-json` overrides to every scenario.
+pub(crate) fn apply_robot(specs: &mut [ScenarioSpec], robot_json: Option<&str>) -> Result<()> {
+    if let Some(text) = robot_json {
+        let robot: culdesac::robot::RobotSpec =
+            from_json_str(text).context("--robot-json is not a valid robot override")?;
+        for spec in specs {
+            spec.robot = Some(robot.clone());
+        }
+    }
+    Ok(())
+}
+
 /// Reads a scenario file or a built-in.
 pub(crate) fn load_scenario(path: Option<&PathBuf>, builtin: Option<&str>) -> Result<ScenarioSpec> {
     if let Some(name) = builtin {

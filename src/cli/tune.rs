@@ -45,6 +45,9 @@ pub struct TuneArgs {
     /// Continue from a saved state (the same scenarios and settings must be given).
     #[arg(long)]
     resume: Option<PathBuf>,
+    /// Robot overrides applied to every scenario, as JSON (e.g. '{"beam_rays": 1}').
+    #[arg(long)]
+    robot_json: Option<String>,
     /// Worker threads for fitness evaluation (default: all cores). The result does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
@@ -70,7 +73,7 @@ pub(crate) fn read_scenario_list(path: &Path) -> Result<Vec<ScenarioSpec>> {
 }
 
 fn load_scenarios(args: &TuneArgs) -> Result<(Vec<String>, Vec<Scenario>)> {
-    let specs: Vec<ScenarioSpec> = if let Some(path) = &args.scenarios {
+    let mut specs: Vec<ScenarioSpec> = if let Some(path) = &args.scenarios {
         read_scenario_list(path)?
     } else {
         args.builtin
@@ -78,6 +81,7 @@ fn load_scenarios(args: &TuneArgs) -> Result<(Vec<String>, Vec<Scenario>)> {
             .map(|name| super::run::load_scenario(None, Some(name)))
             .collect::<Result<_>>()?
     };
+    super::run::apply_robot(&mut specs, args.robot_json.as_deref())?;
     let names = specs
         .iter()
         .enumerate()
