@@ -10,6 +10,8 @@
 //! - `failures`: runs per failure outcome;
 //! - `mean_time_s`, `mean_path_length_m`, `total_turn_rad`: means over the
 //!   **successful** runs (null when none succeeded);
+//! - `path_efficiency`: mean over the successful runs of shortest / actual
+//!   path length, the shortest from [`crate::shortest`];
 //! - `min_clearance_m`: the smallest clearance over all runs;
 //! - `mean_score`: the tuning fitness's episode score ([`crate::tuning::episode_score`]), over all runs.
 
@@ -38,6 +40,10 @@ pub struct ComparisonRow {
     pub mean_time_s: Option<f64>,
     /// Mean path length of the successful runs, metres.
     pub mean_path_length_m: Option<f64>,
+    /// Shortest collision-free path for the body, metres (null if none exists).
+    pub shortest_path_m: Option<f64>,
+    /// Mean of shortest / actual path length over the successful runs.
+    pub path_efficiency: Option<f64>,
     /// Mean Σ|Δθ| of the successful runs, radians.
     pub total_turn_rad: Option<f64>,
     /// Smallest body clearance over all runs, metres.
@@ -73,6 +79,12 @@ pub fn compare(
             })
             .collect()
     });
+    let shortest: Vec<Option<f64>> = pool.install(|| {
+        scenarios
+            .par_iter()
+            .map(|(_, s)| crate::shortest::shortest_path_length(s))
+            .collect()
+    });
     let mut rows = Vec::new();
     for (c, (controller, _)) in controllers.iter().enumerate() {
         for (s, (scenario_name, scenario)) in scenarios.iter().enumerate() {
@@ -82,7 +94,13 @@ pub fn compare(
                 .filter(|((jc, js, _), _)| *jc == c && *js == s)
                 .map(|(_, r)| r)
                 .collect();
-            rows.push(aggregate(controller, scenario_name, scenario, &runs));
+            rows.push(aggregate(
+                controller,
+                scenario_name,
+                scenario,
+                &runs,
+                shortest[s],
+            ));
         }
     }
     rows
@@ -98,6 +116,7 @@ fn aggregate(
     scenario_name: &str,
     scenario: &Scenario,
     runs: &[&EpisodeReport],
+    shortest: Option<f64>,
 ) -> ComparisonRow {
     let d0 = (scenario.goal - scenario.start.position()).norm();
     let ok: Vec<&&EpisodeReport> = runs
@@ -122,6 +141,14 @@ fn aggregate(
         failures,
         mean_time_s: mean(ok.iter().map(|r| r.metrics.time_s)),
         mean_path_length_m: mean(ok.iter().map(|r| r.metrics.path_length_m)),
+        shortest_path_m: shortest,
+        path_efficiency: shortest.and_then(|l| {
+            mean(
+                ok.iter()
+                    .filter(|r| r.metrics.path_length_m > 0.0)
+                    .map(|r| (l / r.metrics.path_length_m).min(1.0)),
+            )
+        }),
         total_turn_rad: mean(ok.iter().map(|r| r.metrics.total_turn_rad)),
         min_clearance_m: runs
             .iter()
@@ -156,7 +183,7 @@ pub fn markdown(rows: &[ComparisonRow]) -> String {
     }
     out.push('\n');
     out.push_str(
-        "| controller | scenario | runs | success | failures | time (s) | path (m) | turn (°) | min clearance (m) | score |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| controller | scenario | runs | success | failures | time (s) | path (m) | efficiency | turn (°) | min clearance (m) | score |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let opt =
         |x: Option<f64>, scale: f64| x.map_or("–".to_string(), |v| format!("{:.1}", v * scale));
@@ -171,7 +198,7 @@ pub fn markdown(rows: &[ComparisonRow]) -> String {
                 .join(", ")
         };
         out.push_str(&format!(
-            "| {} | {} | {} | {:.0}% | {} | {} | {} | {} | {:.3} | {:.1} |\n",
+            "| {} | {} | {} | {:.0}% | {} | {} | {} | {} | {} | {:.3} | {:.1} |\n",
             r.controller,
             r.scenario,
             r.runs,
@@ -179,6 +206,8 @@ pub fn markdown(rows: &[ComparisonRow]) -> String {
             failures,
             opt(r.mean_time_s, 1.0),
             opt(r.mean_path_length_m, 1.0),
+            r.path_efficiency
+                .map_or("–".to_string(), |e| format!("{e:.2}")),
             opt(r.total_turn_rad, 180.0 / std::f64::consts::PI),
             r.min_clearance_m,
             r.mean_score

@@ -17,6 +17,7 @@ pub mod nav;
 pub mod render;
 pub mod robot;
 pub mod scenario;
+pub mod shortest;
 pub mod sim;
 pub mod store;
 pub mod tuning;

@@ -40,8 +40,13 @@ pub struct RunArgs {
 }
 
 pub(crate) fn parse_kind(s: &str) -> Result<ControllerKind, String> {
-    serde_json::from_value(serde_json::Value::String(s.to_string()))
-        .map_err(|_| format!("unknown controller kind {s:?} (known: genetic_fuzzy, pure_fuzzy)"))
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+        let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.as_str()).collect();
+        format!(
+            "unknown controller kind {s:?} (known: {})",
+            known.join(", ")
+        )
+    })
 }
 
 /// Applies `--robot-json` overrides to every scenario.

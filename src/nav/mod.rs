@@ -7,10 +7,12 @@
 //! validated [`ControllerConfig`]; it owns its memory (the virtual-target
 //! state, the target-side hysteresis) and nothing else.
 
+pub mod baselines;
 mod genetic_fuzzy;
 mod pure_fuzzy;
 pub mod wall_follow;
 
+pub use baselines::{Leave, WallFollowParams, WallFollower, XuTso, XuTsoParams};
 pub use genetic_fuzzy::{
     GeneticFuzzy, LeaveRule, NavigatorParams, SWITCHING_BOUNDS, SwitchingParams,
 };
@@ -95,6 +97,18 @@ pub enum ControllerKind {
     GeneticFuzzy,
     /// Table 1 alone, always steering to the real target.
     PureFuzzy,
+    /// Ablation: the navigator leaving as soon as the virtual target points at the real one (mod 360°).
+    HeadingOnly,
+    /// Ablation: the navigator with seen/not-seen obstacle grades.
+    BinaryGrades,
+    /// Zhu & Yang's memory-state method.
+    ZhuYang,
+    /// Bug2 (m-line leave rule) on the shared fuzzy wall follower.
+    Bug2,
+    /// Bug1 (full circuit, leave at the closest point) on the shared wall follower.
+    Bug1,
+    /// Xu & Tso's local target switching — a reconstruction.
+    XuTso,
 }
 
 impl ControllerKind {
@@ -103,8 +117,26 @@ impl ControllerKind {
         match self {
             ControllerKind::GeneticFuzzy => "genetic_fuzzy",
             ControllerKind::PureFuzzy => "pure_fuzzy",
+            ControllerKind::HeadingOnly => "heading_only",
+            ControllerKind::BinaryGrades => "binary_grades",
+            ControllerKind::ZhuYang => "zhu_yang",
+            ControllerKind::Bug2 => "bug2",
+            ControllerKind::Bug1 => "bug1",
+            ControllerKind::XuTso => "xu_tso",
         }
     }
+
+    /// Every kind, in the order comparisons show them.
+    pub const ALL: [ControllerKind; 8] = [
+        ControllerKind::GeneticFuzzy,
+        ControllerKind::PureFuzzy,
+        ControllerKind::HeadingOnly,
+        ControllerKind::BinaryGrades,
+        ControllerKind::ZhuYang,
+        ControllerKind::Bug2,
+        ControllerKind::Bug1,
+        ControllerKind::XuTso,
+    ];
 }
 
 /// A controller as a user names it: a kind and optional parameter overrides.
@@ -127,6 +159,18 @@ pub enum ControllerConfig {
     GeneticFuzzy(NavigatorParams),
     /// See [`PureFuzzy`].
     PureFuzzy(PureFuzzyParams),
+    /// [`GeneticFuzzy`] with `leave_rule` forced to `heading_only`.
+    HeadingOnly(NavigatorParams),
+    /// [`GeneticFuzzy`] with `binary_grades` forced on.
+    BinaryGrades(NavigatorParams),
+    /// [`WallFollower`] with [`Leave::ZhuYang`].
+    ZhuYang(WallFollowParams),
+    /// [`WallFollower`] with [`Leave::Bug2`].
+    Bug2(WallFollowParams),
+    /// [`WallFollower`] with [`Leave::Bug1`].
+    Bug1(WallFollowParams),
+    /// [`XuTso`].
+    XuTso(XuTsoParams),
 }
 
 impl Default for ControllerConfig {
@@ -143,13 +187,20 @@ impl ControllerSpec {
             .params
             .clone()
             .unwrap_or_else(|| serde_json::Value::Object(Default::default()));
+        fn parse<T: serde::de::DeserializeOwned>(
+            v: serde_json::Value,
+        ) -> Result<T, ValidationErrors> {
+            from_json_value(v).map_err(|e| e.under("/params"))
+        }
         let config = match self.kind {
-            ControllerKind::GeneticFuzzy => ControllerConfig::GeneticFuzzy(
-                from_json_value(params).map_err(|e| e.under("/params"))?,
-            ),
-            ControllerKind::PureFuzzy => ControllerConfig::PureFuzzy(
-                from_json_value(params).map_err(|e| e.under("/params"))?,
-            ),
+            ControllerKind::GeneticFuzzy => ControllerConfig::GeneticFuzzy(parse(params)?),
+            ControllerKind::PureFuzzy => ControllerConfig::PureFuzzy(parse(params)?),
+            ControllerKind::HeadingOnly => ControllerConfig::HeadingOnly(parse(params)?),
+            ControllerKind::BinaryGrades => ControllerConfig::BinaryGrades(parse(params)?),
+            ControllerKind::ZhuYang => ControllerConfig::ZhuYang(parse(params)?),
+            ControllerKind::Bug2 => ControllerConfig::Bug2(parse(params)?),
+            ControllerKind::Bug1 => ControllerConfig::Bug1(parse(params)?),
+            ControllerKind::XuTso => ControllerConfig::XuTso(parse(params)?),
         };
         config.validate().map_err(|e| e.under("/params"))?;
         Ok(config)
@@ -162,14 +213,26 @@ impl ControllerConfig {
         match self {
             ControllerConfig::GeneticFuzzy(_) => ControllerKind::GeneticFuzzy,
             ControllerConfig::PureFuzzy(_) => ControllerKind::PureFuzzy,
+            ControllerConfig::HeadingOnly(_) => ControllerKind::HeadingOnly,
+            ControllerConfig::BinaryGrades(_) => ControllerKind::BinaryGrades,
+            ControllerConfig::ZhuYang(_) => ControllerKind::ZhuYang,
+            ControllerConfig::Bug2(_) => ControllerKind::Bug2,
+            ControllerConfig::Bug1(_) => ControllerKind::Bug1,
+            ControllerConfig::XuTso(_) => ControllerKind::XuTso,
         }
     }
 
     /// The complete parameters as JSON.
     pub fn params_json(&self) -> serde_json::Value {
         match self {
-            ControllerConfig::GeneticFuzzy(p) => serde_json::to_value(p),
+            ControllerConfig::GeneticFuzzy(p)
+            | ControllerConfig::HeadingOnly(p)
+            | ControllerConfig::BinaryGrades(p) => serde_json::to_value(p),
             ControllerConfig::PureFuzzy(p) => serde_json::to_value(p),
+            ControllerConfig::ZhuYang(p)
+            | ControllerConfig::Bug2(p)
+            | ControllerConfig::Bug1(p) => serde_json::to_value(p),
+            ControllerConfig::XuTso(p) => serde_json::to_value(p),
         }
         .expect("parameters serialise")
     }
@@ -186,8 +249,14 @@ impl ControllerConfig {
     pub fn validate(&self) -> Result<(), ValidationErrors> {
         let mut v = crate::validation::Validator::new();
         match self {
-            ControllerConfig::GeneticFuzzy(p) => p.validate(&mut v),
+            ControllerConfig::GeneticFuzzy(p)
+            | ControllerConfig::HeadingOnly(p)
+            | ControllerConfig::BinaryGrades(p) => p.validate(&mut v),
             ControllerConfig::PureFuzzy(p) => p.fuzzy.validate(&mut v, "/fuzzy"),
+            ControllerConfig::ZhuYang(p)
+            | ControllerConfig::Bug2(p)
+            | ControllerConfig::Bug1(p) => p.validate(&mut v),
+            ControllerConfig::XuTso(p) => p.validate(&mut v),
         }
         v.finish()
     }
@@ -197,6 +266,20 @@ impl ControllerConfig {
         match self {
             ControllerConfig::GeneticFuzzy(p) => Box::new(GeneticFuzzy::new(*p)),
             ControllerConfig::PureFuzzy(p) => Box::new(PureFuzzy::new(*p)),
+            ControllerConfig::HeadingOnly(p) => {
+                let mut p = *p;
+                p.switching.leave_rule = LeaveRule::HeadingOnly;
+                Box::new(GeneticFuzzy::new(p))
+            }
+            ControllerConfig::BinaryGrades(p) => {
+                let mut p = *p;
+                p.fuzzy.binary_grades = true;
+                Box::new(GeneticFuzzy::new(p))
+            }
+            ControllerConfig::ZhuYang(p) => Box::new(WallFollower::new(*p, Leave::ZhuYang)),
+            ControllerConfig::Bug2(p) => Box::new(WallFollower::new(*p, Leave::Bug2)),
+            ControllerConfig::Bug1(p) => Box::new(WallFollower::new(*p, Leave::Bug1)),
+            ControllerConfig::XuTso(p) => Box::new(XuTso::new(*p)),
         }
     }
 }
