@@ -189,10 +189,17 @@ pub fn draw_panel(
     while i + 1 < samples.len() {
         let mode = samples[i].mode;
         let mut j = i;
-        let mut pts = format!("{:.2},{:.2}", f.x(samples[i].x), f.y(samples[i].y));
+        // Points closer than a pixel to the last one drawn add bytes, not detail.
+        let mut last = (f.x(samples[i].x), f.y(samples[i].y));
+        let mut pts = format!("{:.1},{:.1}", last.0, last.1);
         while j + 1 < samples.len() && samples[j].mode == mode {
             j += 1;
-            let _ = write!(pts, " {:.2},{:.2}", f.x(samples[j].x), f.y(samples[j].y));
+            let p = (f.x(samples[j].x), f.y(samples[j].y));
+            let run_ends = j + 1 == samples.len() || samples[j].mode != mode;
+            if run_ends || (p.0 - last.0).hypot(p.1 - last.1) >= 1.0 {
+                let _ = write!(pts, " {:.1},{:.1}", p.0, p.1);
+                last = p;
+            }
         }
         let colour = if mode == Mode::Real {
             REAL_COLOUR

@@ -22,8 +22,10 @@
 //! team prototype and is labelled a reconstruction wherever it is shown.
 //!
 //! "The goal sector is free": every sonar whose heading lies within 30° of
-//! the goal bearing sees nothing within the clip, and the goal is less than
-//! 90° off the heading.
+//! the goal bearing sees nothing within the clip, and (for `zhu_yang`) the
+//! goal is less than 90° off the heading. Bug2 needs no heading alignment
+//! (ALGORITHM.md §7): where the m-line leaves a thin wall the goal is often
+//! behind the robot, and the classic algorithm turns and goes.
 
 use super::wall_follow::{ShiftBearings, desired_bearing, shift_toward, wall_side};
 use super::{Controller, Decision, Mode, Observation, SwitchingParams, Telemetry};
@@ -91,8 +93,8 @@ pub enum Leave {
 }
 
 /// Whether the goal sector is free (see the module docs).
-fn goal_sector_free(ranges: &[f64; SONAR_COUNT], u_real: f64) -> bool {
-    if u_real.abs() >= deg(90.0) {
+fn goal_sector_free(ranges: &[f64; SONAR_COUNT], u_real: f64, goal_ahead: bool) -> bool {
+    if goal_ahead && u_real.abs() >= deg(90.0) {
         return false;
     }
     P3DX_SONARS
@@ -247,9 +249,11 @@ impl Controller for WallFollower {
                 self.closest = (here, d);
             }
             let (wall_front, _) = wall_side(&g, self.sense);
-            let free = goal_sector_free(obs.ranges, u_real)
-                && g.f < sp.trigger_front
-                && wall_front < sp.trigger_side_front;
+            let sector = goal_sector_free(obs.ranges, u_real, self.leave == Leave::ZhuYang);
+            let free = match self.leave {
+                Leave::Bug2 => sector,
+                _ => sector && g.f < sp.trigger_front && wall_front < sp.trigger_side_front,
+            };
             if self.may_leave(here, obs.goal, d, free, obs.t) {
                 self.following = false;
                 self.delta = 0.0;
@@ -378,8 +382,10 @@ pub struct XuTso {
 }
 
 fn avoider(fuzzy: FuzzyParams) -> super::GeneticFuzzy {
-    let mut switching = SwitchingParams::default();
-    switching.leave_rule = super::LeaveRule::HeadingOnly;
+    let switching = SwitchingParams {
+        leave_rule: super::LeaveRule::HeadingOnly,
+        ..SwitchingParams::default()
+    };
     super::GeneticFuzzy::new(super::NavigatorParams { fuzzy, switching })
 }
 
