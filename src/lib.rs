@@ -4,14 +4,19 @@
 //!
 //! The crate is a pure, synchronous core — [`geometry`], [`world`],
 //! [`robot`], [`scenario`], [`fuzzy`], [`nav`], [`sim`], [`builtin`],
-//! [`render`], [`ga`] — with adapters around it ([`store`]). The core does no
+//! [`render`], [`ga`] — with adapters around it: [`store`] (SQLite, the job
+//! queue), [`jobs`] (workers), [`api`] (HTTP) and [`app`] (running them). The core does no
 //! I/O, reads no clock and uses no global randomness; see `ARCHITECTURE.md`
 //! for the invariants.
 
+pub mod api;
+pub mod app;
 pub mod builtin;
+pub mod config;
 pub mod fuzzy;
 pub mod ga;
 pub mod geometry;
+pub mod jobs;
 pub mod nav;
 pub mod render;
 pub mod robot;

@@ -1,7 +1,10 @@
 //! The `culdesac` command line: argument parsing with clap, then a validated
 //! configuration handed to the core (`run`, `tune`) or the service (`serve`).
 
+mod healthcheck;
+mod openapi;
 mod run;
+mod serve;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,6 +21,12 @@ pub struct Cli {
 enum Command {
     /// Run one episode and print `{"outcome": ..., "metrics": {...}}` on stdout.
     Run(run::RunArgs),
+    /// Serve the HTTP API (see /docs and /openapi.json once running).
+    Serve(serve::ServeArgs),
+    /// Print the OpenAPI document the server serves at /openapi.json.
+    Openapi,
+    /// Exit 0 if a running server answers 200 on its readiness URL.
+    Healthcheck(healthcheck::HealthcheckArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -25,6 +34,9 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Serve(args) => serve::serve(args),
+        Command::Openapi => openapi::openapi(),
+        Command::Healthcheck(args) => healthcheck::healthcheck(args),
     };
     match result {
         Ok(code) => code,

@@ -98,6 +98,16 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// Every kind (the service lists each, with its defaults, as a built-in
+    /// controller whose id is the kind's name).
+    pub const ALL: &'static [ControllerKind] =
+        &[ControllerKind::GeneticFuzzy, ControllerKind::PureFuzzy];
+
+    /// The kind with this wire name.
+    pub fn from_name(name: &str) -> Option<ControllerKind> {
+        Self::ALL.iter().copied().find(|k| k.as_str() == name)
+    }
+
     /// The wire name.
     pub fn as_str(&self) -> &'static str {
         match self {

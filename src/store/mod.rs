@@ -66,6 +66,7 @@ macro_rules! job_columns {
     };
 }
 
+mod admission;
 mod clock;
 mod controllers;
 mod error;

@@ -1,0 +1,138 @@
+//! `/v1/controllers`: the built-in defaults (id = kind) and the controllers
+//! completed tuning jobs created. Any of them can drive an episode through
+//! `controller_id`.
+
+use axum::extract::{Path, State};
+use serde::Serialize;
+use serde_json::Value;
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::AppState;
+use super::error::{ApiError, Json, Problem};
+use super::pagination::{List, ListParams, Page, merged_page};
+use crate::nav::{ControllerConfig, ControllerKind, ControllerSpec};
+use crate::store::{ControllerRecord, Store};
+
+/// A controller: a kind, its complete parameters, and where it came from.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Controller {
+    /// Id for `controller_id` (a built-in's id is its kind).
+    pub id: String,
+    /// The controller family, e.g. `genetic_fuzzy` or `pure_fuzzy`.
+    pub kind: String,
+    /// Complete parameters.
+    #[schema(value_type = Object)]
+    pub params: Value,
+    /// `"builtin"`, or `{"tuning_job": "<id>"}` for a tuned controller.
+    #[schema(value_type = Object)]
+    pub source: Value,
+    /// When it was stored (`null` for built-ins).
+    pub created_at: Option<String>,
+}
+
+pub(super) fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(list_controllers))
+        .routes(routes!(get_controller))
+}
+
+fn builtin(kind: ControllerKind) -> Controller {
+    let defaults = ControllerSpec { kind, params: None }
+        .build()
+        .map(|c| c.params_json())
+        .unwrap_or(Value::Null);
+    Controller {
+        id: kind.as_str().to_owned(),
+        kind: kind.as_str().to_owned(),
+        params: defaults,
+        source: Value::String("builtin".to_owned()),
+        created_at: None,
+    }
+}
+
+fn from_record(r: ControllerRecord) -> Controller {
+    Controller {
+        id: r.id,
+        kind: r.kind,
+        params: r.params,
+        source: r.source,
+        created_at: Some(r.created_at),
+    }
+}
+
+/// The controller with this id, built and validated for an episode.
+pub(super) async fn resolve(
+    store: &Store,
+    id: &str,
+) -> Result<Option<(Controller, ControllerConfig)>, ApiError> {
+    let controller = match ControllerKind::from_name(id) {
+        Some(kind) => builtin(kind),
+        None => match store.get_controller(id).await? {
+            Some(r) => from_record(r),
+            None => return Ok(None),
+        },
+    };
+    let kind = ControllerKind::from_name(&controller.kind).ok_or_else(|| {
+        ApiError::internal(format!(
+            "controller {id} has unknown kind {}",
+            controller.kind
+        ))
+    })?;
+    let config = ControllerSpec {
+        kind,
+        params: Some(controller.params.clone()),
+    }
+    .build()
+    .map_err(|e| ApiError::internal(format!("controller {id} is invalid: {e}")))?;
+    Ok(Some((controller, config)))
+}
+
+/// List controllers: the built-in defaults first, then tuned ones, newest first.
+#[utoipa::path(
+    get, path = "/v1/controllers", tag = "controllers",
+    params(ListParams),
+    responses(
+        (status = 200, description = "A page of controllers", body = Page<Controller>),
+        (status = 400, description = "Bad limit or cursor", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn list_controllers(
+    State(state): State<AppState>,
+    list: List,
+) -> Result<Json<Page<Controller>>, ApiError> {
+    let builtins = ControllerKind::ALL.iter().map(|k| builtin(*k)).collect();
+    let store = state.store.clone();
+    let page = merged_page(builtins, &list, |req| async move {
+        let page = store.list_controllers(&req).await?;
+        Ok(crate::store::Page {
+            items: page.items.into_iter().map(from_record).collect(),
+            next_cursor: page.next_cursor,
+        })
+    })
+    .await?;
+    Ok(Json(page))
+}
+
+/// One controller, by id (a built-in's id is its kind).
+#[utoipa::path(
+    get, path = "/v1/controllers/{id}", tag = "controllers",
+    params(("id" = String, Path, description = "Controller id, or a kind for its defaults")),
+    responses(
+        (status = 200, description = "The controller", body = Controller),
+        (status = 404, description = "No such controller", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn get_controller(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Controller>, ApiError> {
+    let found = match ControllerKind::from_name(&id) {
+        Some(kind) => Some(builtin(kind)),
+        None => state.store.get_controller(&id).await?.map(from_record),
+    };
+    found
+        .map(Json)
+        .ok_or_else(|| ApiError::not_found("controller", &id))
+}

@@ -1,0 +1,78 @@
+//! `/openapi.json` and `/docs` (Swagger UI, vendored: no internet needed).
+//!
+//! The document is generated from the handlers' annotations; `culdesac
+//! openapi` prints the same text, and `openapi/openapi.json` is its committed
+//! snapshot (regenerate with `cargo run -- openapi > openapi/openapi.json`).
+
+use axum::Router;
+use axum::http::{HeaderValue, header};
+use axum::response::IntoResponse;
+use axum::routing::get;
+use utoipa::OpenApi;
+use utoipa_swagger_ui::{Config, SwaggerUi};
+
+use super::AppState;
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "culdesac",
+        description = "A Pioneer P3-DX simulator and the genetic-fuzzy way-finding navigator \
+of Motlagh et al., as a service: store scenarios, run episodes on a bounded worker pool and \
+stream their trajectories, tune the navigator with a GA as durable, resumable jobs.\n\n\
+Every error is `application/problem+json` (RFC 9457) with an `errors` list of JSON pointers \
+into the request body. Limits: request bodies 8 MiB (413); pages of 1–100 items (default 20); \
+episode `max_steps` 1–1 000 000 (default 30 000); 256 queued or running episodes and 16 \
+tuning jobs by default (503 with `Retry-After` beyond); tuning population 4–512, generations \
+1–1000, 1–32 scenarios, 1–8 episode seeds, `max_steps` 1–100 000, at most 2 000 000 \
+episodes per run; non-streaming requests time out after 60 s (503).",
+        license(name = "MIT OR Apache-2.0"),
+    ),
+    tags(
+        (name = "health", description = "Liveness and readiness"),
+        (name = "scenarios", description = "Worlds with a start and a goal"),
+        (name = "episodes", description = "One controller in one scenario, simulated"),
+        (name = "tuning", description = "GA tuning of the genetic-fuzzy navigator"),
+        (name = "controllers", description = "Built-in and tuned controllers"),
+    )
+)]
+struct ApiDoc;
+
+pub(super) fn base() -> utoipa::openapi::OpenApi {
+    let mut doc = ApiDoc::openapi();
+    doc.info.version = env!("CARGO_PKG_VERSION").to_owned();
+    doc
+}
+
+/// The OpenAPI document of every route.
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    super::api_routes().into_openapi()
+}
+
+/// The OpenAPI document as served and committed: pretty JSON and a newline.
+pub fn openapi_json() -> String {
+    let mut text = openapi()
+        .to_pretty_json()
+        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    text.push('\n');
+    text
+}
+
+pub(super) fn router() -> Router<AppState> {
+    let spec = openapi_json();
+    Router::new()
+        .route(
+            "/openapi.json",
+            get(move || async move {
+                (
+                    [(
+                        header::CONTENT_TYPE,
+                        HeaderValue::from_static("application/json"),
+                    )],
+                    spec,
+                )
+                    .into_response()
+            }),
+        )
+        .merge(SwaggerUi::new("/docs").config(Config::new(["/openapi.json"])))
+}

@@ -1,0 +1,320 @@
+//! The one error type of the HTTP boundary and its RFC 9457 body.
+//!
+//! Every failure a client can see — a rejected body, an unknown id, a full
+//! queue, an unknown route, a bug — leaves the server as
+//! `application/problem+json` built here, so clients parse one shape. The
+//! [`Json`] extractor wraps axum's so that its rejections (wrong content type,
+//! malformed JSON, a body over the limit, unknown fields) become our problems
+//! too, with a JSON pointer to the offending field where there is one.
+//!
+//! Error policy: 4xx answers say exactly what to change; 5xx answers say
+//! nothing about internals (the cause goes to the log, under the request id).
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{FromRequest, Request};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use utoipa::ToSchema;
+
+use crate::store::StoreError;
+use crate::validation::ValidationErrors;
+
+/// The media type of every error body.
+pub const PROBLEM_JSON: &str = "application/problem+json";
+
+/// An RFC 9457 problem details document.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Problem {
+    /// A URI naming the kind of problem (`urn:culdesac:problem:<slug>`).
+    #[serde(rename = "type")]
+    pub problem_type: String,
+    /// A short summary of the kind of problem.
+    pub title: String,
+    /// The HTTP status code.
+    pub status: u16,
+    /// What went wrong in this request, as a sentence.
+    pub detail: String,
+    /// Everything wrong with the request body or parameters, one entry each.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<FieldProblem>,
+}
+
+/// One thing wrong with the request.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FieldProblem {
+    /// JSON pointer (RFC 6901) into the request body, e.g.
+    /// `/scenario/world/obstacles/0/radius` (`""` is the whole body).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pointer: Option<String>,
+    /// The query or path parameter at fault, when it is not in the body.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub parameter: Option<String>,
+    /// A human sentence.
+    pub detail: String,
+}
+
+/// An error answer: status, problem body, and the headers some statuses need.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    slug: &'static str,
+    detail: String,
+    errors: Vec<FieldProblem>,
+    retry_after_secs: Option<u64>,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, slug: &'static str, detail: impl Into<String>) -> Self {
+        ApiError {
+            status,
+            slug,
+            detail: detail.into(),
+            errors: Vec::new(),
+            retry_after_secs: None,
+        }
+    }
+
+    /// 400: the body is not JSON, or a parameter is malformed.
+    pub fn bad_request(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::BAD_REQUEST, "bad-request", detail)
+    }
+
+    /// 400 naming a query parameter.
+    pub fn bad_parameter(parameter: &str, detail: impl Into<String>) -> Self {
+        let detail = detail.into();
+        let mut e = Self::bad_request(format!("invalid query parameter {parameter:?}: {detail}"));
+        e.errors.push(FieldProblem {
+            pointer: None,
+            parameter: Some(parameter.to_owned()),
+            detail,
+        });
+        e
+    }
+
+    /// 404 for an id nobody stored.
+    pub fn not_found(entity: &str, id: &str) -> Self {
+        Self::new(
+            StatusCode::NOT_FOUND,
+            "not-found",
+            format!("there is no {entity} with id {id:?}"),
+        )
+    }
+
+    /// 404 for an id a request body refers to, with its pointer.
+    pub fn unknown_reference(entity: &str, id: &str, pointer: &str) -> Self {
+        let mut e = Self::not_found(entity, id);
+        e.errors.push(FieldProblem {
+            pointer: Some(pointer.to_owned()),
+            parameter: None,
+            detail: format!("there is no {entity} with id {id:?}"),
+        });
+        e
+    }
+
+    /// 404 for a path no route serves.
+    pub fn no_route(path: &str) -> Self {
+        Self::new(
+            StatusCode::NOT_FOUND,
+            "not-found",
+            format!("no resource at {path}; see /openapi.json for the routes"),
+        )
+    }
+
+    /// 405 for a route that does not take this method.
+    pub fn method_not_allowed(method: &str, path: &str) -> Self {
+        Self::new(
+            StatusCode::METHOD_NOT_ALLOWED,
+            "method-not-allowed",
+            format!("{path} does not accept {method}; see /openapi.json for the routes"),
+        )
+    }
+
+    /// 413: the body is larger than the documented limit.
+    pub fn payload_too_large(limit: usize) -> Self {
+        Self::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "payload-too-large",
+            format!("request bodies are limited to {limit} bytes"),
+        )
+    }
+
+    /// 415: the body is not declared as JSON.
+    pub fn unsupported_media_type() -> Self {
+        Self::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported-media-type",
+            "the request body must be JSON, sent with Content-Type: application/json",
+        )
+    }
+
+    /// 422 with every field error, pointers relative to the request body.
+    pub fn invalid(errors: ValidationErrors) -> Self {
+        let detail = match errors.0.as_slice() {
+            [one] => format!(
+                "{}: {}",
+                if one.pointer.is_empty() {
+                    "(body)"
+                } else {
+                    &one.pointer
+                },
+                one.message
+            ),
+            many => format!(
+                "the request has {} problems, listed in `errors`",
+                many.len()
+            ),
+        };
+        let mut e = Self::new(StatusCode::UNPROCESSABLE_ENTITY, "validation", detail);
+        e.errors = errors
+            .0
+            .into_iter()
+            .map(|f| FieldProblem {
+                pointer: Some(f.pointer),
+                parameter: None,
+                detail: f.message,
+            })
+            .collect();
+        e
+    }
+
+    /// 503 with `Retry-After`: a queue is at its capacity.
+    pub fn queue_full(what: &str, capacity: u64, retry_after_secs: u64) -> Self {
+        let mut e = Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "queue-full",
+            format!(
+                "the {what} queue holds its maximum of {capacity} queued or running jobs; retry later"
+            ),
+        );
+        e.retry_after_secs = Some(retry_after_secs);
+        e
+    }
+
+    /// 503 while the service is not ready (or shutting down).
+    pub fn unavailable(detail: impl Into<String>) -> Self {
+        let mut e = Self::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", detail);
+        e.retry_after_secs = Some(1);
+        e
+    }
+
+    /// 500: something that is not the client's fault. The cause is logged,
+    /// not sent.
+    pub fn internal(cause: impl std::fmt::Display) -> Self {
+        tracing::error!(error = %cause, "internal error");
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            "the server failed to handle the request; the cause is in its log",
+        )
+    }
+
+    /// The status code.
+    pub fn status(&self) -> StatusCode {
+        self.status
+    }
+
+    /// The problem document.
+    pub fn problem(&self) -> Problem {
+        Problem {
+            problem_type: format!("urn:culdesac:problem:{}", self.slug),
+            title: self.status.canonical_reason().unwrap_or("Error").to_owned(),
+            status: self.status.as_u16(),
+            detail: self.detail.clone(),
+            errors: self.errors.clone(),
+        }
+    }
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            StoreError::NotFound { entity, id } => ApiError::not_found(entity, &id),
+            StoreError::Conflict(detail) => ApiError::new(StatusCode::CONFLICT, "conflict", detail),
+            StoreError::InvalidCursor => {
+                ApiError::bad_parameter("cursor", "not a cursor this server handed out")
+            }
+            other => ApiError::internal(other),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = serde_json::to_vec(&self.problem()).unwrap_or_default();
+        let mut response = (self.status, body).into_response();
+        let headers = response.headers_mut();
+        headers.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+        if let Some(secs) = self.retry_after_secs {
+            headers.insert(header::RETRY_AFTER, HeaderValue::from(secs));
+        }
+        response
+    }
+}
+
+/// The body size limit, in bytes (8 MiB: a 2048 × 2048 occupancy grid fits).
+pub const MAX_BODY_BYTES: usize = 8 * 1024 * 1024;
+
+/// A JSON body deserialised into `T`, with our problem answers on failure:
+/// 415 unless the content type is JSON, 413 over [`MAX_BODY_BYTES`], 400 for
+/// malformed JSON, 422 with a pointer for a wrong shape or an unknown field.
+/// As a response, plain `application/json`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Json<T>(pub T);
+
+fn is_json(content_type: Option<&HeaderValue>) -> bool {
+    let Some(mime) = content_type.and_then(|v| v.to_str().ok()) else {
+        return false;
+    };
+    let essence = mime
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
+    essence == "application/json"
+        || (essence.starts_with("application/") && essence.ends_with("+json"))
+}
+
+impl<T, S> FromRequest<S> for Json<T>
+where
+    T: DeserializeOwned,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        if !is_json(req.headers().get(header::CONTENT_TYPE)) {
+            return Err(ApiError::unsupported_media_type());
+        }
+        let bytes = Bytes::from_request(req, state)
+            .await
+            .map_err(|rejection| match rejection {
+                BytesRejection::FailedToBufferBody(_)
+                    if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE =>
+                {
+                    ApiError::payload_too_large(MAX_BODY_BYTES)
+                }
+                other => ApiError::bad_request(format!("cannot read the body: {other}")),
+            })?;
+        let value: serde_json::Value = serde_json::from_slice(&bytes)
+            .map_err(|e| ApiError::bad_request(format!("the body is not valid JSON: {e}")))?;
+        let parsed = crate::validation::from_json_value(value).map_err(ApiError::invalid)?;
+        Ok(Json(parsed))
+    }
+}
+
+impl<T: Serialize> IntoResponse for Json<T> {
+    fn into_response(self) -> Response {
+        axum::Json(self.0).into_response()
+    }
+}
+
+impl ApiError {
+    /// 406: no representation the client accepts.
+    pub fn not_acceptable(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::NOT_ACCEPTABLE, "not-acceptable", detail)
+    }
+}

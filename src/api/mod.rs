@@ -1,0 +1,163 @@
+//! The HTTP API: an axum router over the store and the job queue.
+//!
+//! One file per resource; every route is registered through utoipa-axum's
+//! `routes!`, so the served OpenAPI document ([`openapi`]) is generated from
+//! the same handlers that serve the requests and cannot drift from them
+//! (a test also pins it to the committed `openapi/openapi.json`).
+//!
+//! Only this module knows HTTP, JSON wire shapes and OpenAPI. Handlers do
+//! no CPU-heavy work on the async threads: simulations and GA generations
+//! are queued jobs (see [`crate::jobs`]); rendering a picture runs on a
+//! blocking thread.
+//!
+//! # Limits
+//!
+//! | what | limit |
+//! |---|---|
+//! | request body | 8 MiB (413 beyond) |
+//! | page size | 1–100, default 20 |
+//! | episode `max_steps` | 1–1 000 000, default 30 000 |
+//! | queued + running episodes | 256 by default (503 + `Retry-After` beyond) |
+//! | queued + running tuning jobs | 16 by default |
+//! | tuning | see `POST /v1/tuning-jobs` |
+//! | non-streaming request time | 60 s (503) |
+
+mod controllers;
+mod docs;
+mod episodes;
+mod error;
+mod health;
+mod pagination;
+mod scenarios;
+mod trajectory;
+mod tuning;
+
+pub use docs::{openapi, openapi_json};
+pub use error::{ApiError, FieldProblem, Json, MAX_BODY_BYTES, PROBLEM_JSON, Problem};
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::http::{Method, StatusCode, Uri};
+use serde::Serialize;
+use tokio_util::sync::CancellationToken;
+use tower::ServiceBuilder;
+use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::{DefaultOnResponse, TraceLayer};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+
+use crate::config::Limits;
+use crate::jobs::Hub;
+use crate::store::{JobStatus, Store};
+
+/// How long a non-streaming request may take before it is answered 503.
+/// (The timeout covers producing the response head; streamed bodies — SSE,
+/// NDJSON — are not cut.)
+pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// What every handler can reach.
+#[derive(Clone)]
+pub struct AppState {
+    /// The database.
+    pub store: Store,
+    /// Wakes streams and workers.
+    pub hub: Hub,
+    /// Queue capacities and the like.
+    pub limits: Arc<Limits>,
+    /// Fires on shutdown: streams end, readiness turns 503.
+    pub shutdown: CancellationToken,
+    /// Whether the worker loops run.
+    pub workers_ready: Arc<AtomicBool>,
+}
+
+/// A job's status on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Waiting for a worker.
+    Queued,
+    /// Being worked on.
+    Running,
+    /// Finished with a result.
+    Completed,
+    /// Finished with an error.
+    Failed,
+    /// Stopped on request.
+    Cancelled,
+}
+
+impl From<JobStatus> for Status {
+    fn from(s: JobStatus) -> Self {
+        match s {
+            JobStatus::Queued => Status::Queued,
+            JobStatus::Running => Status::Running,
+            JobStatus::Completed => Status::Completed,
+            JobStatus::Failed => Status::Failed,
+            JobStatus::Cancelled => Status::Cancelled,
+        }
+    }
+}
+
+/// Every documented route, with its OpenAPI description.
+fn api_routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(docs::base())
+        .merge(health::router())
+        .merge(scenarios::router())
+        .merge(episodes::router())
+        .merge(trajectory::router())
+        .merge(tuning::router())
+        .merge(controllers::router())
+}
+
+/// The whole application: API, `/openapi.json`, `/docs`, problem+json
+/// fallbacks, body limit, timeouts, request ids and tracing.
+pub fn router(state: AppState) -> Router {
+    let (api, _) = api_routes().split_for_parts();
+    let middleware = ServiceBuilder::new()
+        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
+        .layer(
+            TraceLayer::new_for_http()
+                .make_span_with(|request: &axum::http::Request<_>| {
+                    let request_id = request
+                        .headers()
+                        .get("x-request-id")
+                        .and_then(|v| v.to_str().ok())
+                        .unwrap_or("-");
+                    tracing::info_span!(
+                        "request",
+                        method = %request.method(),
+                        uri = %request.uri(),
+                        request_id = %request_id,
+                    )
+                })
+                .on_response(DefaultOnResponse::new().level(tracing::Level::INFO)),
+        )
+        .layer(PropagateRequestIdLayer::x_request_id())
+        .layer(CatchPanicLayer::custom(|_panic| {
+            axum::response::IntoResponse::into_response(ApiError::internal("a handler panicked"))
+        }))
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::SERVICE_UNAVAILABLE,
+            REQUEST_TIMEOUT,
+        ));
+    api.merge(docs::router())
+        .fallback(no_route)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(middleware)
+        .with_state(state)
+}
+
+async fn no_route(uri: Uri) -> ApiError {
+    ApiError::no_route(uri.path())
+}
+
+async fn method_not_allowed(method: Method, uri: Uri) -> ApiError {
+    ApiError::method_not_allowed(method.as_str(), uri.path())
+}

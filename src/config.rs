@@ -1,0 +1,61 @@
+//! The service's configuration: where it listens, where it stores, and the
+//! limits of its worker pools — one validated struct handed from the CLI (or
+//! a test) to [`crate::app::Service::start`].
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Everything [`crate::app::Service`] needs to run.
+#[derive(Clone, Debug)]
+pub struct ServiceConfig {
+    /// Address to bind; port 0 picks a free one (the bound address is
+    /// reported by [`crate::app::Service::addr`]).
+    pub listen: SocketAddr,
+    /// The SQLite file, created and migrated on first start.
+    pub database: PathBuf,
+    /// Limits and pool sizes.
+    pub limits: Limits,
+}
+
+/// Pool sizes, queue capacities and lease timing.
+#[derive(Clone, Debug)]
+pub struct Limits {
+    /// Episodes simulated at once (each on a blocking thread).
+    pub episode_workers: usize,
+    /// Tuning jobs run at once (they share one rayon pool).
+    pub tuning_workers: usize,
+    /// Threads of the rayon pool that evaluates GA generations.
+    pub tuning_threads: usize,
+    /// Queued plus running episodes accepted before `POST /v1/episodes` answers 503.
+    pub episode_queue: u64,
+    /// Queued plus running tuning jobs accepted before `POST /v1/tuning-jobs` answers 503.
+    pub tuning_queue: u64,
+    /// How long a claim holds a job without a heartbeat; a killed server's
+    /// jobs are taken over this long after it died.
+    pub lease: Duration,
+    /// The `Retry-After` of a 503 for a full queue, seconds.
+    pub retry_after_secs: u64,
+}
+
+/// Default capacity of the episode queue.
+pub const DEFAULT_EPISODE_QUEUE: u64 = 256;
+/// Default capacity of the tuning queue.
+pub const DEFAULT_TUNING_QUEUE: u64 = 16;
+/// Default lease.
+pub const DEFAULT_LEASE: Duration = Duration::from_secs(15);
+
+impl Default for Limits {
+    fn default() -> Self {
+        let cpus = std::thread::available_parallelism().map_or(2, |n| n.get());
+        Limits {
+            episode_workers: cpus,
+            tuning_workers: 1,
+            tuning_threads: cpus,
+            episode_queue: DEFAULT_EPISODE_QUEUE,
+            tuning_queue: DEFAULT_TUNING_QUEUE,
+            lease: DEFAULT_LEASE,
+            retry_after_secs: 2,
+        }
+    }
+}

@@ -1,0 +1,150 @@
+//! Holding a lease while a job runs: heartbeats on the async side while the
+//! CPU work runs elsewhere, and one stop flag that the work checks at its
+//! safe points (each simulated sample, each fitness evaluation).
+//!
+//! Three things stop a job, and the worker answers each differently once the
+//! work has returned: a cancel request (acknowledge it: `cancelled`), a
+//! shutdown (hand the job back to the queue, resumable), a lost lease (write
+//! nothing more: someone else owns the job now).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use tokio::task::JoinHandle;
+use tokio_util::sync::CancellationToken;
+
+use crate::store::{LeaseStatus, LeaseToken, Store};
+
+/// Why a job stopped before finishing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// A client asked for it.
+    Cancelled,
+    /// The server is shutting down.
+    Shutdown,
+    /// The lease was taken away.
+    LeaseLost,
+}
+
+/// The flags a running job's work reads.
+#[derive(Debug, Default)]
+pub struct StopFlags {
+    /// Set for any reason; what the work polls.
+    pub stop: Arc<AtomicBool>,
+    cancelled: AtomicBool,
+    shutdown: AtomicBool,
+    lost: AtomicBool,
+}
+
+impl StopFlags {
+    fn raise(&self, reason: StopReason) {
+        let flag = match reason {
+            StopReason::Cancelled => &self.cancelled,
+            StopReason::Shutdown => &self.shutdown,
+            StopReason::LeaseLost => &self.lost,
+        };
+        flag.store(true, Ordering::Release);
+        self.stop.store(true, Ordering::Release);
+    }
+
+    /// Marks the lease lost (a lease-guarded write matched nothing).
+    pub fn lease_lost(&self) {
+        self.raise(StopReason::LeaseLost);
+    }
+
+    /// Whether the work should stop.
+    pub fn should_stop(&self) -> bool {
+        self.stop.load(Ordering::Acquire)
+    }
+
+    /// The most binding reason raised so far: a lost lease forbids any
+    /// write, a cancel wins over a shutdown.
+    pub fn reason(&self) -> Option<StopReason> {
+        if self.lost.load(Ordering::Acquire) {
+            Some(StopReason::LeaseLost)
+        } else if self.cancelled.load(Ordering::Acquire) {
+            Some(StopReason::Cancelled)
+        } else if self.shutdown.load(Ordering::Acquire) {
+            Some(StopReason::Shutdown)
+        } else {
+            None
+        }
+    }
+}
+
+/// Heartbeats a claimed job until dropped or [`LeaseKeeper::stop`]ped.
+pub struct LeaseKeeper {
+    flags: Arc<StopFlags>,
+    task: JoinHandle<()>,
+}
+
+impl LeaseKeeper {
+    /// Starts heartbeating job `id` every third of `lease`, raising the stop
+    /// flags on a cancel request, a lost lease, or `shutdown`.
+    pub fn start(
+        store: Store,
+        id: String,
+        token: LeaseToken,
+        lease: Duration,
+        shutdown: CancellationToken,
+    ) -> LeaseKeeper {
+        let flags = Arc::new(StopFlags::default());
+        let task_flags = Arc::clone(&flags);
+        let period = (lease / 3).max(Duration::from_millis(50));
+        let task = tokio::spawn(async move {
+            let flags = task_flags;
+            let mut tick = tokio::time::interval(period);
+            tick.tick().await;
+            loop {
+                tokio::select! {
+                    _ = shutdown.cancelled() => {
+                        flags.raise(StopReason::Shutdown);
+                        // Keep the lease alive until the worker hands the job back.
+                        shutdown_heartbeats(&store, &id, &token, lease, period).await;
+                        return;
+                    }
+                    _ = tick.tick() => {}
+                }
+                match store.heartbeat(&id, &token, lease, None).await {
+                    Ok(LeaseStatus::Held { cancel_requested }) => {
+                        if cancel_requested {
+                            flags.raise(StopReason::Cancelled);
+                        }
+                    }
+                    Ok(LeaseStatus::Lost) => {
+                        flags.raise(StopReason::LeaseLost);
+                        return;
+                    }
+                    Err(e) => tracing::warn!(job_id = %id, error = %e, "heartbeat failed"),
+                }
+            }
+        });
+        LeaseKeeper { flags, task }
+    }
+
+    /// The flags the work reads.
+    pub fn flags(&self) -> Arc<StopFlags> {
+        Arc::clone(&self.flags)
+    }
+
+    /// Stops heartbeating.
+    pub fn stop(self) {
+        self.task.abort();
+    }
+}
+
+async fn shutdown_heartbeats(
+    store: &Store,
+    id: &str,
+    token: &LeaseToken,
+    lease: Duration,
+    period: Duration,
+) {
+    loop {
+        match store.heartbeat(id, token, lease, None).await {
+            Ok(LeaseStatus::Held { .. }) | Err(_) => tokio::time::sleep(period).await,
+            Ok(LeaseStatus::Lost) => return,
+        }
+    }
+}

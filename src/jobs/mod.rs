@@ -1,0 +1,222 @@
+//! Background work: worker loops that claim jobs from the store's queue, run
+//! them off the async threads, and report through the store.
+//!
+//! * **Episodes** run one per worker on a blocking thread (`spawn_blocking`);
+//!   the number of episode workers bounds how many simulate at once, and the
+//!   queue capacity (checked in the same transaction as the insert) bounds
+//!   how many wait.
+//! * **Tuning jobs** run generation by generation on one shared rayon pool
+//!   sized to the machine.
+//! * A **reaper** requeues jobs whose lease expired (a killed server's), at
+//!   startup and every half lease.
+//! * The [`Hub`] wakes streams and idle workers; the store stays the source
+//!   of truth.
+//!
+//! On shutdown the loops stop claiming, running jobs stop at their next safe
+//! point and are handed back to the queue (resumable), and
+//! [`Workers::join`] returns once all of them have.
+
+mod episode;
+mod hub;
+mod keeper;
+mod tuning;
+
+pub use episode::{CHUNK_SAMPLES, EpisodePayload, EpisodeResult};
+pub use hub::{Hub, POLL};
+pub use keeper::{LeaseKeeper, StopFlags, StopReason};
+pub use tuning::TuningPayload;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use tokio::task::JoinSet;
+use tokio_util::sync::CancellationToken;
+
+use crate::config::Limits;
+use crate::store::{ClaimedJob, JobKind, Store};
+
+/// How long an idle worker waits before polling the queue again (a queued
+/// job in this process wakes it at once).
+const IDLE_POLL: Duration = Duration::from_millis(500);
+
+/// What every worker loop shares.
+#[derive(Clone)]
+pub(crate) struct Worker {
+    pub(crate) store: Store,
+    pub(crate) hub: Hub,
+    pub(crate) pool: Arc<rayon::ThreadPool>,
+    pub(crate) lease: Duration,
+    pub(crate) shutdown: CancellationToken,
+    pub(crate) name: String,
+}
+
+impl Worker {
+    fn keep_lease(&self, job: &ClaimedJob) -> LeaseKeeper {
+        LeaseKeeper::start(
+            self.store.clone(),
+            job.record.id.clone(),
+            job.lease_token.clone(),
+            self.lease,
+            self.shutdown.clone(),
+        )
+    }
+
+    async fn fail(&self, job: &ClaimedJob, error: &str) {
+        tracing::error!(job_id = %job.record.id, error, "job failed");
+        if let Err(e) = self
+            .store
+            .fail(&job.record.id, &job.lease_token, error)
+            .await
+        {
+            tracing::error!(job_id = %job.record.id, error = %e, "storing the failure failed");
+        }
+        self.hub.notify_changed();
+    }
+}
+
+/// Ends a job whose work stopped early, as its stop reason asks.
+async fn finish_stopped(worker: &Worker, job: &ClaimedJob, reason: Option<StopReason>) {
+    let id = &job.record.id;
+    let stored = match reason {
+        Some(StopReason::Cancelled) => {
+            tracing::info!(job_id = %id, "job cancelled");
+            worker.store.acknowledge_cancel(id, &job.lease_token).await
+        }
+        Some(StopReason::LeaseLost) => {
+            tracing::warn!(job_id = %id, "lease lost; leaving the job to its new owner");
+            Ok(true)
+        }
+        Some(StopReason::Shutdown) | None => {
+            tracing::info!(job_id = %id, "job handed back to the queue for the next start");
+            worker.store.release(id, &job.lease_token).await
+        }
+    };
+    if let Err(e) = stored {
+        tracing::error!(job_id = %id, error = %e, "ending a stopped job failed");
+    }
+    worker.hub.notify_changed();
+}
+
+/// The running worker loops.
+pub struct Workers {
+    tasks: JoinSet<()>,
+    ready: Arc<AtomicBool>,
+}
+
+impl Workers {
+    /// Runs the reaper once (so a killed server's jobs are requeued before
+    /// anyone claims) and starts the loops.
+    pub async fn start(
+        store: Store,
+        hub: Hub,
+        limits: &Limits,
+        shutdown: CancellationToken,
+    ) -> anyhow::Result<Workers> {
+        match store.reap_expired().await {
+            Ok(0) => {}
+            Ok(n) => tracing::info!(jobs = n, "requeued jobs whose lease expired"),
+            Err(e) => tracing::warn!(error = %e, "initial reap failed"),
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(limits.tuning_threads.max(1))
+            .thread_name(|i| format!("culdesac-ga-{i}"))
+            .build()?;
+        let base = Worker {
+            store,
+            hub,
+            pool: Arc::new(pool),
+            lease: limits.lease,
+            shutdown,
+            name: String::new(),
+        };
+        let process = uuid::Uuid::new_v4().simple().to_string();
+        let mut tasks = JoinSet::new();
+        for (kind, count) in [
+            (JobKind::Episode, limits.episode_workers),
+            (JobKind::Tuning, limits.tuning_workers),
+        ] {
+            for i in 0..count {
+                let worker = Worker {
+                    name: format!("{}-{kind}-{i}", &process[..8]),
+                    ..base.clone()
+                };
+                tasks.spawn(claim_loop(worker, kind));
+            }
+        }
+        tasks.spawn(reap_loop(base));
+        Ok(Workers {
+            tasks,
+            ready: Arc::new(AtomicBool::new(true)),
+        })
+    }
+
+    /// `true` while the loops run (for `/readyz`).
+    pub fn ready_flag(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.ready)
+    }
+
+    /// Waits for every loop to end (after the shutdown token fired).
+    pub async fn join(mut self) {
+        self.ready.store(false, Ordering::Release);
+        while let Some(done) = self.tasks.join_next().await {
+            if let Err(e) = done {
+                tracing::error!(error = %e, "a worker loop panicked");
+            }
+        }
+    }
+}
+
+async fn claim_loop(worker: Worker, kind: JobKind) {
+    while !worker.shutdown.is_cancelled() {
+        match worker
+            .store
+            .claim(&[kind], &worker.name, worker.lease)
+            .await
+        {
+            Ok(Some(job)) => {
+                worker.hub.notify_changed();
+                match kind {
+                    JobKind::Episode => episode::run(&worker, job).await,
+                    JobKind::Tuning => tuning::run(&worker, job).await,
+                    JobKind::Comparison => {
+                        worker
+                            .fail(&job, "comparison jobs are not supported yet")
+                            .await
+                    }
+                }
+            }
+            Ok(None) => {
+                tokio::select! {
+                    _ = worker.shutdown.cancelled() => {}
+                    _ = worker.hub.wait_queued(IDLE_POLL) => {}
+                }
+            }
+            Err(e) => {
+                tracing::warn!(worker = %worker.name, error = %e, "claim failed");
+                tokio::select! {
+                    _ = worker.shutdown.cancelled() => {}
+                    _ = tokio::time::sleep(IDLE_POLL) => {}
+                }
+            }
+        }
+    }
+}
+
+async fn reap_loop(worker: Worker) {
+    let period = (worker.lease / 2).max(Duration::from_millis(100));
+    loop {
+        tokio::select! {
+            _ = worker.shutdown.cancelled() => return,
+            _ = tokio::time::sleep(period) => {}
+        }
+        match worker.store.reap_expired().await {
+            Ok(0) => {}
+            Ok(n) => {
+                tracing::info!(jobs = n, "requeued jobs whose lease expired");
+                worker.hub.notify_queued();
+            }
+            Err(e) => tracing::warn!(error = %e, "reap failed"),
+        }
+    }
+}

@@ -1,0 +1,226 @@
+//! Tuning jobs: the GA one generation at a time on the shared rayon pool,
+//! each completed generation stored atomically (event, checkpoint, progress)
+//! before the next starts.
+//!
+//! That is what makes a killed server's job resumable with the same answer:
+//! the GA state after generation `g` is a plain value, a claim hands back the
+//! last stored one, and the GA continued from it gives bit for bit what an
+//! uninterrupted run gives (`ga`'s determinism contract). A generation cut
+//! short (cancel, shutdown, kill) is discarded, never half-stored.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+use super::keeper::StopReason;
+use super::{Worker, finish_stopped};
+use crate::ga::{GaState, GenerationStats, StepError};
+use crate::nav::ControllerConfig;
+use crate::scenario::ScenarioSpec;
+use crate::store::{ClaimedJob, NewController};
+use crate::tuning::{Tuning, TuningConfig, from_genome};
+
+/// What a tuning job runs (its stored payload).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TuningPayload {
+    /// The training scenarios, resolved at submission.
+    pub scenarios: Vec<ScenarioSpec>,
+    /// The ids they were named by, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenario_ids: Option<Vec<String>>,
+    /// The GA settings.
+    pub config: TuningConfig,
+}
+
+/// The progress a tuning job stores after each generation.
+pub fn progress(stats: &GenerationStats, generations: usize) -> Value {
+    json!({
+        "generation": stats.generation + 1,
+        "generations": generations,
+        "best_fitness": stats.best_fitness,
+        "mean_fitness": stats.mean_fitness,
+        "diversity": stats.diversity,
+        "evaluations": stats.evaluations,
+    })
+}
+
+/// The `generation` event of a completed generation.
+pub fn generation_event(stats: &GenerationStats) -> Value {
+    json!({
+        "generation": stats.generation,
+        "best_fitness": stats.best_fitness,
+        "mean_fitness": stats.mean_fitness,
+        "diversity": stats.diversity,
+        "evaluations": stats.evaluations,
+        "best_genome": stats.best_genome,
+    })
+}
+
+/// Runs a claimed tuning job to one of its ends.
+pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
+    let id = job.record.id.clone();
+    let payload: TuningPayload = match serde_json::from_value(job.record.payload.clone()) {
+        Ok(p) => p,
+        Err(e) => return worker.fail(&job, &format!("unreadable payload: {e}")).await,
+    };
+    let mut scenarios = Vec::with_capacity(payload.scenarios.len());
+    for (i, spec) in payload.scenarios.iter().enumerate() {
+        match spec.build() {
+            Ok(s) => scenarios.push(s),
+            Err(e) => {
+                return worker
+                    .fail(&job, &format!("invalid scenario {i}: {e}"))
+                    .await;
+            }
+        }
+    }
+    let tuning = match Tuning::new(scenarios, &payload.config) {
+        Ok(t) => t,
+        Err(e) => {
+            return worker
+                .fail(&job, &format!("invalid configuration: {e}"))
+                .await;
+        }
+    };
+    let fresh = tuning.initial_state();
+    let mut state: GaState = match &job.checkpoint {
+        None => fresh,
+        Some(saved) => match serde_json::from_value::<GaState>(saved.clone()) {
+            Ok(s) => match tuning.ga.check_state(&s) {
+                Ok(()) => s,
+                Err(e) => {
+                    return worker
+                        .fail(&job, &format!("unusable checkpoint: {e}"))
+                        .await;
+                }
+            },
+            Err(e) => {
+                return worker
+                    .fail(&job, &format!("unreadable checkpoint: {e}"))
+                    .await;
+            }
+        },
+    };
+    tracing::info!(
+        job_id = %id, attempt = job.attempt, from_generation = state.generation(),
+        "tuning started"
+    );
+    let keeper = worker.keep_lease(&job);
+    let flags = keeper.flags();
+    let Tuning { ga, fitness } = tuning;
+    let fitness = fitness.with_cancel(Arc::clone(&flags.stop));
+    let shared = Arc::new((ga, fitness));
+    let generations = payload.config.generations;
+
+    while !shared.0.is_finished(&state) {
+        if flags.should_stop() {
+            break;
+        }
+        let (shared2, pool, stop) = (
+            Arc::clone(&shared),
+            Arc::clone(&worker.pool),
+            Arc::clone(&flags.stop),
+        );
+        let stepped = tokio::task::spawn_blocking(move || {
+            let (ga, fitness) = &*shared2;
+            let result = ga.step(&mut state, fitness, &pool, &*stop).cloned();
+            (state, result)
+        })
+        .await;
+        let (next, result) = match stepped {
+            Ok(done) => done,
+            Err(e) => {
+                keeper.stop();
+                return worker
+                    .fail(&job, &format!("a generation panicked: {e}"))
+                    .await;
+            }
+        };
+        state = next;
+        let stats = match result {
+            Ok(stats) => stats,
+            Err(StepError::Cancelled) => break,
+            Err(e) => {
+                keeper.stop();
+                return worker.fail(&job, &format!("the GA failed: {e}")).await;
+            }
+        };
+        let saved = match serde_json::to_value(&state) {
+            Ok(v) => v,
+            Err(e) => {
+                keeper.stop();
+                return worker
+                    .fail(&job, &format!("cannot serialise the GA state: {e}"))
+                    .await;
+            }
+        };
+        match worker
+            .store
+            .checkpoint_generation(
+                &id,
+                &job.lease_token,
+                &generation_event(&stats),
+                &saved,
+                &progress(&stats, generations),
+            )
+            .await
+        {
+            Ok(Some(_)) => {
+                worker.hub.notify_changed();
+                tracing::info!(
+                    job_id = %id, generation = stats.generation, best = stats.best_fitness,
+                    "generation stored"
+                );
+            }
+            Ok(None) => flags.lease_lost(),
+            Err(e) => {
+                keeper.stop();
+                return worker
+                    .fail(&job, &format!("storing generation failed: {e}"))
+                    .await;
+            }
+        }
+    }
+    keeper.stop();
+
+    if !shared.0.is_finished(&state) || flags.reason() == Some(StopReason::LeaseLost) {
+        return finish_stopped(worker, &job, flags.reason()).await;
+    }
+    let Some(outcome) = state.outcome() else {
+        return worker
+            .fail(&job, "the GA finished without a generation")
+            .await;
+    };
+    let params = match from_genome(&outcome.best_genome, shared.1.base()) {
+        Ok(p) => ControllerConfig::GeneticFuzzy(p).params_json(),
+        Err(e) => {
+            return worker
+                .fail(&job, &format!("invalid best genome: {e}"))
+                .await;
+        }
+    };
+    let result = json!({
+        "best_fitness": outcome.best_fitness,
+        "found_in_generation": outcome.found_in_generation,
+        "generations": outcome.generations,
+        "evaluations": outcome.evaluations,
+        "best_genome": outcome.best_genome,
+    });
+    let controller = NewController {
+        kind: "genetic_fuzzy".to_owned(),
+        params,
+        source: json!({ "tuning_job": id }),
+    };
+    match worker
+        .store
+        .complete_tuning(&id, &job.lease_token, &result, &controller)
+        .await
+    {
+        Ok(Some(c)) => tracing::info!(job_id = %id, controller_id = %c.id, "tuning completed"),
+        Ok(None) => tracing::warn!(job_id = %id, "tuning lease lost at completion"),
+        Err(e) => tracing::error!(job_id = %id, error = %e, "storing the tuning result failed"),
+    }
+    worker.hub.notify_changed();
+}
