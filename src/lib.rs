@@ -12,6 +12,7 @@
 pub mod api;
 pub mod app;
 pub mod builtin;
+pub mod compare;
 pub mod config;
 pub mod fuzzy;
 pub mod ga;

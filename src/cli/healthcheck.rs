@@ -12,13 +12,10 @@ use clap::Args;
 
 #[derive(Debug, Args)]
 pub struct HealthcheckArgs {
-    /// The URL to probe (http only).
-    #[arg(
-        long,
-        env = "CULDESAC_HEALTHCHECK_URL",
-        default_value = "http://127.0.0.1:8080/readyz"
-    )]
-    url: String,
+    /// The URL to probe (http only). Default: `/readyz` on the address of
+    /// `CULDESAC_LISTEN` (0.0.0.0 probed as 127.0.0.1), else 127.0.0.1:8080.
+    #[arg(long, env = "CULDESAC_HEALTHCHECK_URL")]
+    url: Option<String>,
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 5)]
     timeout_secs: u64,
@@ -53,15 +50,24 @@ fn status_of(url: &str, timeout: Duration) -> Result<u16> {
     Ok(code)
 }
 
+fn default_url() -> String {
+    let listen = std::env::var("CULDESAC_LISTEN").unwrap_or_else(|_| "127.0.0.1:8080".into());
+    let listen = listen
+        .replace("0.0.0.0", "127.0.0.1")
+        .replace("[::]", "[::1]");
+    format!("http://{listen}/readyz")
+}
+
 pub fn healthcheck(args: HealthcheckArgs) -> Result<ExitCode> {
-    match status_of(&args.url, Duration::from_secs(args.timeout_secs.max(1))) {
+    let url = args.url.unwrap_or_else(default_url);
+    match status_of(&url, Duration::from_secs(args.timeout_secs.max(1))) {
         Ok(200) => Ok(ExitCode::SUCCESS),
         Ok(code) => {
-            eprintln!("culdesac: {} answered {code}", args.url);
+            eprintln!("culdesac: {url} answered {code}");
             Ok(ExitCode::FAILURE)
         }
         Err(e) => {
-            eprintln!("culdesac: {}: {e:#}", args.url);
+            eprintln!("culdesac: {url}: {e:#}");
             Ok(ExitCode::FAILURE)
         }
     }

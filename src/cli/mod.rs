@@ -1,10 +1,12 @@
 //! The `culdesac` command line: argument parsing with clap, then a validated
 //! configuration handed to the core (`run`, `tune`) or the service (`serve`).
 
+mod compare;
 mod healthcheck;
 mod openapi;
 mod run;
 mod serve;
+mod tune;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -21,6 +23,15 @@ pub struct Cli {
 enum Command {
     /// Run one episode and print `{"outcome": ..., "metrics": {...}}` on stdout.
     Run(run::RunArgs),
+    /// Tune the navigator's parameters with the GA and write a controller file.
+    Tune(tune::TuneArgs),
+    /// Run controllers × scenarios × seeds and print the comparison table.
+    Compare(compare::CompareArgs),
+    /// Print a built-in scenario (a paper world or `trap-N`) as JSON, ready to edit and `run`.
+    Scenario {
+        /// open, corner, u, loop, recursive-u, snail, dead-end, convex-concave, long-wall, or trap-N.
+        name: String,
+    },
     /// Serve the HTTP API (see /docs and /openapi.json once running).
     Serve(serve::ServeArgs),
     /// Print the OpenAPI document the server serves at /openapi.json.
@@ -34,6 +45,12 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Tune(args) => tune::tune(args),
+        Command::Compare(args) => compare::run(args),
+        Command::Scenario { name } => run::load_scenario(None, Some(&name)).and_then(|spec| {
+            println!("{}", serde_json::to_string_pretty(&spec)?);
+            Ok(ExitCode::SUCCESS)
+        }),
         Command::Serve(args) => serve::serve(args),
         Command::Openapi => openapi::openapi(),
         Command::Healthcheck(args) => healthcheck::healthcheck(args),
