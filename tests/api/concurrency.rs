@@ -1,0 +1,79 @@
+use std::collections::HashSet;
+
+use serde_json::json;
+
+use crate::helpers::*;
+
+#[tokio::test]
+async fn many_episodes_submitted_at_once_all_complete_and_none_is_lost() {
+    let app = spawn_app().await;
+    let submissions = (0..40).map(|seed| {
+        let app = &app;
+        async move {
+            app.submit_episode(json!({"scenario_id": "corner", "seed": seed, "max_steps": 2000}))
+                .await
+        }
+    });
+    let ids: Vec<String> = futures::future::join_all(submissions).await;
+    assert_eq!(ids.iter().collect::<HashSet<_>>().len(), 40);
+    for id in &ids {
+        let episode = app.wait_finished(&format!("/v1/episodes/{id}")).await;
+        assert_eq!(episode["status"], "completed", "{episode}");
+        assert_eq!(episode["attempts"], 1);
+    }
+    let listed = app.get_json("/v1/episodes?limit=100").await;
+    let listed: HashSet<String> = listed["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["id"].as_str().unwrap().to_owned())
+        .collect();
+    assert_eq!(listed, ids.into_iter().collect());
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn a_full_episode_queue_answers_503_with_retry_after_and_only_when_full() {
+    let app = spawn_app_with(culdesac::config::Limits {
+        episode_workers: 0,
+        episode_queue: 5,
+        ..test_limits()
+    })
+    .await;
+    let submissions = (0..12).map(|seed| {
+        let app = &app;
+        async move {
+            app.post_json(
+                "/v1/episodes",
+                &json!({"scenario_id": "open", "seed": seed}),
+            )
+            .await
+        }
+    });
+    let responses = futures::future::join_all(submissions).await;
+    let mut accepted = 0;
+    for r in responses {
+        match r.status().as_u16() {
+            202 => accepted += 1,
+            503 => {
+                assert!(r.headers().get("retry-after").is_some());
+                assert_problem(r, 503).await;
+            }
+            other => panic!("unexpected status {other}"),
+        }
+    }
+    assert_eq!(accepted, 5, "exactly the capacity is admitted");
+    // Cancelling one frees a place.
+    let page = app.get_json("/v1/episodes").await;
+    let id = page["items"][0]["id"].as_str().unwrap().to_owned();
+    app.client
+        .post(app.url(&format!("/v1/episodes/{id}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    let r = app
+        .post_json("/v1/episodes", &json!({"scenario_id": "open"}))
+        .await;
+    assert_eq!(r.status(), 202);
+    app.stop().await;
+}

@@ -1,0 +1,35 @@
+use serde_json::Value;
+
+use crate::helpers::*;
+
+#[tokio::test]
+async fn the_builtin_controllers_are_listed_with_their_default_parameters() {
+    let app = spawn_app().await;
+    let page = app.get_json("/v1/controllers").await;
+    let items = page["items"].as_array().unwrap();
+    let ids: Vec<&str> = items.iter().map(|c| c["id"].as_str().unwrap()).collect();
+    assert_eq!(&ids[..2], &["genetic_fuzzy", "pure_fuzzy"]);
+    for c in &items[..2] {
+        assert_eq!(c["source"], "builtin");
+        assert_eq!(c["kind"], c["id"]);
+        assert!(c["params"].is_object());
+    }
+    let one = app.get_json("/v1/controllers/pure_fuzzy").await;
+    assert_eq!(one, items[1]);
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn an_unknown_controller_id_is_a_404_problem() {
+    let app = spawn_app().await;
+    assert_problem(app.get("/v1/controllers/missing").await, 404).await;
+    let r = app
+        .post_json(
+            "/v1/episodes",
+            &serde_json::json!({"scenario_id": "open", "controller_id": "missing"}),
+        )
+        .await;
+    let body: Value = assert_problem(r, 404).await;
+    assert_eq!(body["errors"][0]["pointer"], "/controller_id");
+    app.stop().await;
+}

@@ -1,0 +1,16 @@
+//! The HTTP service, end to end: each test starts the real app on port 0
+//! with a fresh SQLite file and talks to it over real sockets; the restart
+//! tests run the built binary and kill it.
+
+mod helpers;
+
+mod concurrency;
+mod controllers;
+mod episodes;
+mod errors;
+mod health;
+mod openapi;
+mod restart;
+mod scenarios;
+mod trajectory;
+mod tuning;
