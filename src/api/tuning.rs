@@ -366,7 +366,7 @@ async fn cancel_tuning_job(
 ) -> Result<impl IntoResponse, ApiError> {
     find_job(&state, &id).await?;
     state.store.request_cancel(&id).await?;
-    state.hub.notify_changed();
+    state.hub.notify_cancel(&id);
     let job = find_job(&state, &id).await?;
     Ok((StatusCode::ACCEPTED, Json(from_job(&job)?)))
 }

@@ -8,7 +8,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use tokio::sync::{Notify, watch};
+use tokio::sync::{Notify, broadcast, watch};
 
 /// How often readers re-read the store when nothing woke them.
 pub const POLL: Duration = Duration::from_millis(500);
@@ -18,6 +18,7 @@ pub const POLL: Duration = Duration::from_millis(500);
 pub struct Hub {
     changed: Arc<watch::Sender<u64>>,
     queued: Arc<Notify>,
+    cancels: broadcast::Sender<Arc<str>>,
 }
 
 impl Default for Hub {
@@ -25,6 +26,7 @@ impl Default for Hub {
         Hub {
             changed: Arc::new(watch::channel(0).0),
             queued: Arc::new(Notify::new()),
+            cancels: broadcast::channel(64).0,
         }
     }
 }
@@ -44,6 +46,19 @@ impl Hub {
     pub fn notify_queued(&self) {
         self.queued.notify_waiters();
         self.notify_changed();
+    }
+
+    /// A cancel was requested for job `id`: its worker, if in this process,
+    /// heartbeats at once (and reads the request from the store) instead of
+    /// at its next period.
+    pub fn notify_cancel(&self, id: &str) {
+        let _ = self.cancels.send(Arc::from(id));
+        self.notify_changed();
+    }
+
+    /// Ids of jobs a cancel was requested for, as they come.
+    pub fn subscribe_cancels(&self) -> broadcast::Receiver<Arc<str>> {
+        self.cancels.subscribe()
     }
 
     /// A receiver for [`Hub::wait_changed`].

@@ -11,9 +11,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use tokio::sync::broadcast;
 use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
 
+use super::Hub;
 use crate::store::{LeaseStatus, LeaseToken, Store};
 
 /// Why a job stopped before finishing.
@@ -84,6 +86,7 @@ impl LeaseKeeper {
     /// flags on a cancel request, a lost lease, or `shutdown`.
     pub fn start(
         store: Store,
+        hub: &Hub,
         id: String,
         token: LeaseToken,
         lease: Duration,
@@ -91,6 +94,7 @@ impl LeaseKeeper {
     ) -> LeaseKeeper {
         let flags = Arc::new(StopFlags::default());
         let task_flags = Arc::clone(&flags);
+        let mut cancels = Some(hub.subscribe_cancels());
         let period = (lease / 3).max(Duration::from_millis(50));
         let task = tokio::spawn(async move {
             let flags = task_flags;
@@ -105,6 +109,16 @@ impl LeaseKeeper {
                         return;
                     }
                     _ = tick.tick() => {}
+                    // A cancel request for this job (or missed messages):
+                    // heartbeat now; the store says whether it is ours.
+                    got = next_cancel(&mut cancels) => match got {
+                        Ok(cancelled) if *cancelled != *id => continue,
+                        Err(broadcast::error::RecvError::Closed) => {
+                            cancels = None;
+                            continue;
+                        }
+                        _ => {}
+                    },
                 }
                 match store.heartbeat(&id, &token, lease, None).await {
                     Ok(LeaseStatus::Held { cancel_requested }) => {
@@ -131,6 +145,15 @@ impl LeaseKeeper {
     /// Stops heartbeating.
     pub fn stop(self) {
         self.task.abort();
+    }
+}
+
+async fn next_cancel(
+    cancels: &mut Option<broadcast::Receiver<Arc<str>>>,
+) -> Result<Arc<str>, broadcast::error::RecvError> {
+    match cancels {
+        Some(rx) => rx.recv().await,
+        None => std::future::pending().await,
     }
 }
 

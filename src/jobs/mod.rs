@@ -55,6 +55,7 @@ impl Worker {
     fn keep_lease(&self, job: &ClaimedJob) -> LeaseKeeper {
         LeaseKeeper::start(
             self.store.clone(),
+            &self.hub,
             job.record.id.clone(),
             job.lease_token.clone(),
             self.lease,
