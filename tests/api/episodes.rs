@@ -76,14 +76,23 @@ async fn episodes_are_listed_newest_first_in_pages() {
         .get_json(&format!("/v1/episodes?limit=3&cursor={cursor}"))
         .await;
     assert!(second["next_cursor"].is_null());
-    let listed: Vec<String> = first["items"]
+    let listed: Vec<(String, String)> = first["items"]
         .as_array()
         .unwrap()
         .iter()
         .chain(second["items"].as_array().unwrap())
-        .map(|e| e["id"].as_str().unwrap().to_owned())
+        .map(|e| {
+            let at = e["created_at"].as_str().unwrap().to_owned();
+            (at, e["id"].as_str().unwrap().to_owned())
+        })
         .collect();
-    ids.reverse();
+    // Newest first; episodes submitted in the same millisecond by id.
+    let mut newest_first = listed.clone();
+    newest_first.sort_by(|a, b| b.cmp(a));
+    assert_eq!(listed, newest_first);
+    let mut listed: Vec<String> = listed.into_iter().map(|(_, id)| id).collect();
+    listed.sort();
+    ids.sort();
     assert_eq!(listed, ids);
     app.stop().await;
 }

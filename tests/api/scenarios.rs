@@ -59,18 +59,26 @@ async fn the_scenario_list_starts_with_the_builtin_paper_worlds_then_pages_store
         let page = app.get_json(&path).await;
         let items = page["items"].as_array().unwrap();
         assert!(items.len() <= 4);
-        ids.extend(items.iter().map(|s| s["id"].as_str().unwrap().to_owned()));
+        ids.extend(items.iter().map(|s| {
+            let id = s["id"].as_str().unwrap().to_owned();
+            (s["created_at"].as_str().unwrap_or("").to_owned(), id)
+        }));
         match page["next_cursor"].as_str() {
             Some(c) => cursor = Some(c.to_owned()),
             None => break,
         }
     }
-    let mut expected: Vec<String> = culdesac::builtin::NAMES
-        .iter()
-        .map(|n| n.to_string())
-        .collect();
-    expected.extend(stored.into_iter().rev()); // newest first
-    assert_eq!(ids, expected);
+    let builtins: Vec<&str> = ids[..9].iter().map(|(_, id)| id.as_str()).collect();
+    assert_eq!(builtins, culdesac::builtin::NAMES);
+    // Then the stored ones, newest first (ties within a millisecond by id).
+    let rest = ids[9..].to_vec();
+    let mut newest_first = rest.clone();
+    newest_first.sort_by(|a, b| b.cmp(a));
+    assert_eq!(rest, newest_first);
+    let mut rest_ids: Vec<String> = rest.into_iter().map(|(_, id)| id).collect();
+    rest_ids.sort();
+    stored.sort();
+    assert_eq!(rest_ids, stored);
     app.stop().await;
 }
 
