@@ -2,7 +2,10 @@
 //! configuration handed to the core (`run`, `tune`) or the service (`serve`).
 
 mod compare;
+mod healthcheck;
+mod openapi;
 mod run;
+mod serve;
 mod tune;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +32,12 @@ enum Command {
         /// open, corner, u, loop, recursive-u, snail, dead-end, convex-concave, long-wall, or trap-N.
         name: String,
     },
+    /// Serve the HTTP API (see /docs and /openapi.json once running).
+    Serve(serve::ServeArgs),
+    /// Print the OpenAPI document the server serves at /openapi.json.
+    Openapi,
+    /// Exit 0 if a running server answers 200 on its readiness URL.
+    Healthcheck(healthcheck::HealthcheckArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -42,6 +51,9 @@ pub fn main() -> ExitCode {
             println!("{}", serde_json::to_string_pretty(&spec)?);
             Ok(ExitCode::SUCCESS)
         }),
+        Command::Serve(args) => serve::serve(args),
+        Command::Openapi => openapi::openapi(),
+        Command::Healthcheck(args) => healthcheck::healthcheck(args),
     };
     match result {
         Ok(code) => code,
