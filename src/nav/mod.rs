@@ -112,11 +112,6 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
-    /// Every kind (the service lists each, with its defaults, as a built-in
-    /// controller whose id is the kind's name).
-    pub const ALL: &'static [ControllerKind] =
-        &[ControllerKind::GeneticFuzzy, ControllerKind::PureFuzzy];
-
     /// The kind with this wire name.
     pub fn from_name(name: &str) -> Option<ControllerKind> {
         Self::ALL.iter().copied().find(|k| k.as_str() == name)
@@ -136,7 +131,9 @@ impl ControllerKind {
         }
     }
 
-    /// Every kind, in the order comparisons show them.
+    /// Every kind, in the order comparisons show them (the service lists
+    /// each, with its defaults, as a built-in controller whose id is the
+    /// kind's name).
     pub const ALL: [ControllerKind; 8] = [
         ControllerKind::GeneticFuzzy,
         ControllerKind::PureFuzzy,
