@@ -12,6 +12,7 @@ pub mod builtin;
 pub mod fuzzy;
 pub mod ga;
 pub mod geometry;
+pub mod import;
 pub mod nav;
 pub mod render;
 pub mod robot;
