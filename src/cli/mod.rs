@@ -1,6 +1,7 @@
 //! The `culdesac` command line: argument parsing with clap, then a validated
 //! configuration handed to the core (`run`, `tune`) or the service (`serve`).
 
+mod import;
 mod run;
 mod tune;
 
@@ -21,6 +22,8 @@ enum Command {
     Run(run::RunArgs),
     /// Tune the navigator's parameters with the GA and write a controller file.
     Tune(tune::TuneArgs),
+    /// Import a benchmark map (text, Moving AI, ROS, BARN) as scenario JSON on stdout.
+    Import(import::ImportArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -29,6 +32,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => run::run(args),
         Command::Tune(args) => tune::tune(args),
+        Command::Import(args) => import::import(args),
     };
     match result {
         Ok(code) => code,
