@@ -14,7 +14,7 @@ Output (stdout, JSON):
   a BARN file, or a map with --start/--goal   one scenario
   a map with --scen                           an array of scenarios
   a map with --world-only                     the world alone ({\"obstacles\": [], \"grid\": ...})
-Every scenario printed builds (is valid for `culdesac run` and POST /v1/episodes).
+Every scenario printed builds: it is valid for `culdesac run` and as the service's scenario.
 A --scen row that does not build (say, start = goal) is skipped and reported on stderr.
 A bare map has no problem: give --start and --goal, --scen, or --world-only.
 
@@ -24,7 +24,10 @@ barn (barn_NNN.json; barn_NNN.txt is read from beside it).
 Problems from cells start at the cell centre facing the goal, tolerance max(0.25, cell/2).";
 
 #[derive(Debug, Args)]
-#[command(after_long_help = AFTER_HELP)]
+#[command(
+    after_help = "A bare map needs --start and --goal, --scen or --world-only; see --help.",
+    after_long_help = AFTER_HELP
+)]
 pub struct ImportArgs {
     /// Map file: text, Moving AI .map, ROS map_server .yaml or BARN barn_NNN.json.
     file: PathBuf,

@@ -40,6 +40,7 @@ pub fn parse_ros_yaml(text: &str) -> Result<RosMapYaml, ImportError> {
     };
     let mut seen: Vec<String> = Vec::new();
     let mut thresh_lines = (0, 0);
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
         let l = strip_comment(raw);
@@ -290,6 +291,12 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<Pgm, ImportError> {
     let mut pixels = Vec::with_capacity(expected);
     if binary {
         // Exactly one whitespace byte separates the maxval from the raster.
+        if !bytes.get(c.at).is_some_and(|b| b.is_ascii_whitespace()) {
+            return Err(ImportError::Pgm {
+                offset: c.at,
+                message: "expected one whitespace byte between the maxval and the raster".into(),
+            });
+        }
         c.at += 1;
         let per = if maxval < 256 { 1 } else { 2 };
         let raster = bytes.get(c.at..).unwrap_or_default();

@@ -45,6 +45,7 @@ pub fn parse_text(text: &str) -> Result<GridSpec, ImportError> {
 
 /// Lines numbered from 1, without their `\n` / `\r\n`.
 pub(super) fn numbered_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     text.lines().enumerate().map(|(i, l)| (i + 1, l))
 }
 
