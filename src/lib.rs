@@ -17,6 +17,7 @@ pub mod config;
 pub mod fuzzy;
 pub mod ga;
 pub mod geometry;
+pub mod import;
 pub mod jobs;
 pub mod nav;
 pub mod render;

@@ -3,6 +3,7 @@
 
 mod compare;
 mod healthcheck;
+mod import;
 mod openapi;
 mod run;
 mod serve;
@@ -38,6 +39,8 @@ enum Command {
     Openapi,
     /// Exit 0 if a running server answers 200 on its readiness URL.
     Healthcheck(healthcheck::HealthcheckArgs),
+    /// Import a benchmark map (text, Moving AI, ROS, BARN) as scenario JSON on stdout.
+    Import(import::ImportArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -54,6 +57,7 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::serve(args),
         Command::Openapi => openapi::openapi(),
         Command::Healthcheck(args) => healthcheck::healthcheck(args),
+        Command::Import(args) => import::import(args),
     };
     match result {
         Ok(code) => code,
