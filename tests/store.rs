@@ -129,6 +129,9 @@ async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps()
         seen.extend(got.items);
         // A scenario added mid-way belongs to the first page, not to later ones.
         if seen.len() == 5 {
+            // Keys are (created_at in ms, random id): let the clock move on, or a
+            // late row in the same millisecond may sort below the cursor.
+            tokio::time::sleep(std::time::Duration::from_millis(3)).await;
             store
                 .insert_scenario(None, &json!({ "late": true }))
                 .await

@@ -37,7 +37,9 @@ async fn a_tuning_job_completes_with_a_controller_that_can_drive_an_episode() {
     assert_eq!(controller["source"], json!({"tuning_job": id}));
     assert!(controller["params"]["fuzzy"].is_object());
     let listed = app.get_json("/v1/controllers").await;
-    assert_eq!(listed["items"][2]["id"], controller_id);
+    // The built-in controllers (one per kind) come first, then the tuned one.
+    let builtins = culdesac::nav::ControllerKind::ALL.len();
+    assert_eq!(listed["items"][builtins]["id"], controller_id);
 
     let episode = app
         .submit_episode(
