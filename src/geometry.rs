@@ -188,8 +188,23 @@ mod tests {
     #[test]
     fn crossing_segments_intersect_and_parallel_ones_do_not() {
         let p = Point::new;
-        assert!(segments_intersect(p(0., 0.), p(1., 1.), p(0., 1.), p(1., 0.)));
-        assert!(!segments_intersect(p(0., 0.), p(1., 0.), p(0., 1.), p(1., 1.)));
-        assert!(segments_intersect(p(0., 0.), p(1., 0.), p(1., 0.), p(2., 5.)));
+        assert!(segments_intersect(
+            p(0., 0.),
+            p(1., 1.),
+            p(0., 1.),
+            p(1., 0.)
+        ));
+        assert!(!segments_intersect(
+            p(0., 0.),
+            p(1., 0.),
+            p(0., 1.),
+            p(1., 1.)
+        ));
+        assert!(segments_intersect(
+            p(0., 0.),
+            p(1., 0.),
+            p(1., 0.),
+            p(2., 5.)
+        ));
     }
 }

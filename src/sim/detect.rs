@@ -43,7 +43,10 @@ pub struct StallDetector {
 impl StallDetector {
     /// Starts at `p`, time `t`.
     pub fn new(p: Point, t: f64) -> Self {
-        StallDetector { anchor: p, since: t }
+        StallDetector {
+            anchor: p,
+            since: t,
+        }
     }
 
     /// Feeds a position; returns true when stalled.

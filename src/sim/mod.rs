@@ -152,8 +152,14 @@ pub fn run_episode<O: Observer + ?Sized>(
         };
         if ended.is_none() {
             let v_cmd = decision.v.clamp(-robot.max_speed, robot.max_speed);
-            let w_cmd = decision.omega.clamp(-robot.max_turn_rate, robot.max_turn_rate);
-            let limit = if v_cmd.abs() > v.abs() { robot.max_acceleration } else { robot.max_deceleration };
+            let w_cmd = decision
+                .omega
+                .clamp(-robot.max_turn_rate, robot.max_turn_rate);
+            let limit = if v_cmd.abs() > v.abs() {
+                robot.max_acceleration
+            } else {
+                robot.max_deceleration
+            };
             v = approach(v, v_cmd, limit * dt);
             omega = approach(omega, w_cmd, robot.max_angular_acceleration * dt);
         } else {
@@ -226,5 +232,8 @@ pub fn run_episode<O: Observer + ?Sized>(
         m.min_clearance_m = clearance;
         m.mean_clearance_m = clearance;
     }
-    EpisodeReport { outcome, metrics: m }
+    EpisodeReport {
+        outcome,
+        metrics: m,
+    }
 }

@@ -82,7 +82,12 @@ impl Senses {
 
     /// Fires the sonars due this cycle and returns the current ranges
     /// (∞ = no echo within the cast range).
-    pub fn sense(&mut self, world: &World, pose: Pose, rng: &mut ChaCha8Rng) -> &[f64; SONAR_COUNT] {
+    pub fn sense(
+        &mut self,
+        world: &World,
+        pose: Pose,
+        rng: &mut ChaCha8Rng,
+    ) -> &[f64; SONAR_COUNT] {
         let p = pose.position();
         self.refresh_neighbourhood(world, p);
         let (sin, cos) = sin_cos(pose.theta);
@@ -106,7 +111,12 @@ impl Senses {
     }
 
     /// Fires every sonar at once (used for the first cycle of an episode).
-    pub fn sense_all(&mut self, world: &World, pose: Pose, rng: &mut ChaCha8Rng) -> &[f64; SONAR_COUNT] {
+    pub fn sense_all(
+        &mut self,
+        world: &World,
+        pose: Pose,
+        rng: &mut ChaCha8Rng,
+    ) -> &[f64; SONAR_COUNT] {
         let p = pose.position();
         self.refresh_neighbourhood(world, p);
         let (sin, cos) = sin_cos(pose.theta);
@@ -144,7 +154,11 @@ impl Senses {
         if self.noise_sigma > 0.0 {
             d = (d + self.noise_sigma * standard_normal(rng)).max(self.min_range);
         }
-        if d >= self.cast_range { f64::INFINITY } else { d }
+        if d >= self.cast_range {
+            f64::INFINITY
+        } else {
+            d
+        }
     }
 
     /// Distance from the body surface to the nearest obstacle, saturating at
