@@ -237,3 +237,6 @@ pub fn run_episode<O: Observer + ?Sized>(
         metrics: m,
     }
 }
+
+#[cfg(test)]
+mod golden;
