@@ -6,6 +6,13 @@
 //! x forward / y left in the robot frame, counter-clockwise positive. The
 //! trigonometry goes through [`libm`] so a trajectory is the same bit for bit
 //! on every platform, not just on every thread count.
+//!
+//! The helpers here are on the simulator's per-step path, so they avoid
+//! needless work while giving exactly libm's bits: [`sin_cos`] shares one
+//! argument reduction between sine and cosine (`libm::sincos`, which runs the
+//! same kernels as `libm::sin` and `libm::cos`), and [`floor_to_i64`] floors
+//! with an integer conversion instead of a software `floor` call (floor is
+//! exact, so any correct implementation gives the same result).
 
 pub use parry2d_f64::na;
 
@@ -37,15 +44,41 @@ pub fn wrap_angle(a: f64) -> f64 {
     if a > -PI && a <= PI {
         return a;
     }
-    let w = a - TAU * libm::floor((a + PI) / TAU);
+    let w = a - TAU * floor((a + PI) / TAU);
     // `w` is in [−π, π); move the lower end to the upper one.
     if w <= -PI { w + TAU } else { w }
 }
 
-/// `(sin a, cos a)` through libm, for platform-independent results.
+/// `(sin a, cos a)` through libm, for platform-independent results: bit for
+/// bit `(libm::sin(a), libm::cos(a))`, with one argument reduction.
 #[inline]
 pub fn sin_cos(a: f64) -> (f64, f64) {
-    (libm::sin(a), libm::cos(a))
+    libm::sincos(a)
+}
+
+/// `floor(x)`, exactly (the same value and sign as `libm::floor`, for every
+/// input), without a library call.
+#[inline]
+pub fn floor(x: f64) -> f64 {
+    // 2^52: from there on every f64 is an integer; ±∞ and NaN pass through too.
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
+        return x;
+    }
+    let t = x as i64 as f64; // truncation, exact below 2^52
+    let f = if t > x { t - 1.0 } else { t };
+    f.copysign(x) // floor(−0.0) = −0.0; elsewhere the sign already agrees
+}
+
+/// `floor(x) as i64` (saturating, NaN → 0, like the `as` cast), without a
+/// library call.
+#[inline]
+pub fn floor_to_i64(x: f64) -> i64 {
+    let t = x as i64; // truncation toward zero, saturating
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// `atan2(y, x)` through libm.
@@ -161,6 +194,98 @@ mod tests {
             }
         }
         assert_eq!(wrap_angle(-PI), PI);
+    }
+
+    /// A deterministic spread of awkward and ordinary doubles.
+    fn test_values() -> Vec<f64> {
+        let mut v = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.5,
+            -1.5,
+            PI,
+            -PI,
+            TAU,
+            -TAU,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            5e-324,
+            -5e-324,
+            f64::EPSILON,
+            -f64::EPSILON,
+            1e-9,
+            2e-8,
+            7.450580596923828e-9,
+            1.0536712127723509e-8,
+            1.4901161193847656e-8,
+            std::f64::consts::FRAC_PI_4,
+            std::f64::consts::FRAC_PI_4 * (1.0 + f64::EPSILON),
+            2.356194490192345,
+            1e6,
+            -1e6,
+            1e15,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_495.5,
+            9.223372036854775e18,
+            9.3e18,
+            -9.223372036854775e18,
+            -9.3e18,
+            1e300,
+            -1e300,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        // sincos and sin part ways below 2^-26 (sin returns x, sincos k_sin(x)).
+        for k in 0..2000 {
+            let a = 1.0e-8 + k as f64 * 2.5e-12;
+            v.extend([a, -a]);
+        }
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for k in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let unit = (x >> 11) as f64 / (1u64 << 53) as f64;
+            let scale = [1e-9, 1e-3, 1.0, 4.0, 40.0, 1e4, 1e9][k % 7];
+            v.push((unit - 0.5) * 2.0 * scale);
+            v.push(f64::from_bits(x)); // any bit pattern
+        }
+        v
+    }
+
+    fn same(a: f64, b: f64) -> bool {
+        a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+    }
+
+    #[test]
+    fn sin_cos_is_bit_for_bit_libm_sin_and_cos() {
+        for a in test_values() {
+            let (s, c) = sin_cos(a);
+            assert!(
+                same(s, libm::sin(a)) && same(c, libm::cos(a)),
+                "sin_cos({a:e})"
+            );
+        }
+    }
+
+    #[test]
+    fn floor_is_bit_for_bit_libm_floor() {
+        for x in test_values() {
+            assert!(same(floor(x), libm::floor(x)), "floor({x:e})");
+            assert_eq!(
+                floor_to_i64(x),
+                libm::floor(x) as i64,
+                "floor_to_i64({x:e})"
+            );
+        }
     }
 
     #[test]
