@@ -144,6 +144,59 @@ pub fn ray_circle(origin: Point, dir: Vector, c: Point, r: f64, max_t: f64) -> O
     (t >= 0.0 && t <= max_t).then_some(t)
 }
 
+/// [`ray_segment`] in the simulator's form: the segment given as `a` and its
+/// edge `e = b − a` (computed once per gather), and a miss returned as `+∞`,
+/// so the caller takes a minimum without branching. A hit gives bit for bit
+/// the `t` of [`ray_segment`]: the same quotients and the same tests, only
+/// both quotients are always computed (one paired division, no branch).
+#[inline]
+pub fn ray_edge_t(origin: Point, dir: Vector, a: Point, e: Vector, max_t: f64) -> f64 {
+    let den = dir.x * e.y - dir.y * e.x;
+    let w = a - origin;
+    let t = (w.x * e.y - w.y * e.x) / den;
+    let s = (w.x * dir.y - w.y * dir.x) / den;
+    // `!(den.abs() < 1e-12)`, not `>=`: a NaN `den` falls through to the
+    // range tests in `ray_segment` too (and fails them).
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    let hit = !(den.abs() < 1e-12) & (0.0..=max_t).contains(&t) & (0.0..=1.0).contains(&s);
+    if hit { t } else { f64::INFINITY }
+}
+
+/// [`ray_circle`] with the squared radius precomputed and a miss as `+∞`;
+/// a hit gives bit for bit the `t` of [`ray_circle`].
+#[inline]
+pub fn ray_circle_t(origin: Point, dir: Vector, c: Point, r2: f64, max_t: f64) -> f64 {
+    let m = origin - c;
+    let b = m.dot(&dir);
+    let cc = m.norm_squared() - r2;
+    if cc > 0.0 && b > 0.0 {
+        return f64::INFINITY; // outside and pointing away
+    }
+    let disc = b * b - cc;
+    if disc < 0.0 {
+        return f64::INFINITY;
+    }
+    let sq = disc.sqrt();
+    let t = if cc > 0.0 { -b - sq } else { -b + sq };
+    if t >= 0.0 && t <= max_t {
+        t
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The square of [`point_segment_distance`] (whose value is exactly its
+/// square root), with the edge `e = b − a` and `l2 = |e|²` precomputed.
+#[inline]
+pub fn point_edge_distance_squared(p: Point, a: Point, e: Vector, l2: f64) -> f64 {
+    let t = if l2 == 0.0 {
+        0.0
+    } else {
+        ((p - a).dot(&e) / l2).clamp(0.0, 1.0)
+    };
+    (p - (a + e * t)).norm_squared()
+}
+
 /// Distance from point `p` to segment `ab`.
 #[inline]
 pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {

@@ -6,10 +6,29 @@
 //! ray or a cone of rays each) are then tested against the short list, with
 //! the ray fan rotated by one `sin_cos` of the heading instead of calling
 //! trigonometry per ray. The body's clearance comes from the same list.
+//!
+//! Speed without changing a bit (the golden trajectories pin it):
+//! - the short list is copied out of the world at gather time into a compact
+//!   [`Near`] array, in gather order, with what depends only on the primitive
+//!   (edge vector, squared length, squared radius) computed once, by the same
+//!   operations `geometry::{ray_segment, ray_circle, point_segment_distance}`
+//!   use; a step then walks contiguous memory, with no index indirection;
+//! - a ray test returns `+∞` for a miss, so the running minimum needs no
+//!   branch (`min(best, ∞) = best`);
+//! - when every sonar fires, the ring is cast at once with the eight sonars
+//!   side by side in the innermost loop (vector instructions), each sonar
+//!   still seeing its rays in turn and the list in gather order, so each
+//!   sonar's sequence of operations is unchanged;
+//! - the clearance takes the minimum of squared segment distances and one
+//!   square root: the root is correctly rounded and monotone, so that is the
+//!   minimum of the roots, and a minimum of non-negative numbers (never NaN,
+//!   never −0) does not depend on the order it is taken in.
 
-use crate::geometry::{Point, Pose, sin_cos};
+use crate::geometry::{
+    Point, Pose, Vector, point_edge_distance_squared, ray_circle_t, ray_edge_t, sin_cos,
+};
 use crate::robot::{Robot, SONAR_COUNT, SonarGeometry, rotate, to_world};
-use crate::world::World;
+use crate::world::{Primitive, World};
 use rand_chacha::ChaCha8Rng;
 use rand_core::Rng;
 
@@ -26,10 +45,43 @@ pub struct Senses {
     body_radius: f64,
     /// Distance from the centre within which everything relevant lies.
     horizon: f64,
-    near: Vec<u32>,
+    /// Scratch for the indices a gather returns.
+    gathered: Vec<u32>,
+    /// The primitives near the gather centre, in gather order.
+    near: Vec<Near>,
     gathered_at: Option<Point>,
     round_robin: Option<RoundRobin>,
     ranges: [f64; SONAR_COUNT],
+}
+
+/// A gathered primitive, ready for the ray and distance tests.
+#[derive(Debug, Clone, Copy)]
+enum Near {
+    /// From `a` along the edge `e = b − a`; `l2 = |e|²`.
+    Segment { a: Point, e: Vector, l2: f64 },
+    /// Centre `c`, radius `r`, `r2 = r²`.
+    Circle { c: Point, r: f64, r2: f64 },
+}
+
+impl Near {
+    #[inline]
+    fn new(primitive: &Primitive) -> Near {
+        match primitive {
+            Primitive::Segment(s) => {
+                let e = s.b - s.a;
+                Near::Segment {
+                    a: s.a,
+                    e,
+                    l2: e.norm_squared(),
+                }
+            }
+            Primitive::Circle(c, b) => Near::Circle {
+                c: *c,
+                r: b.radius,
+                r2: b.radius * b.radius,
+            },
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -51,6 +103,7 @@ impl Senses {
             noise_sigma: robot.noise_sigma,
             body_radius: robot.body_radius,
             horizon,
+            gathered: Vec::with_capacity(64),
             near: Vec::with_capacity(64),
             gathered_at: None,
             round_robin: robot.round_robin.then(|| RoundRobin {
@@ -75,7 +128,10 @@ impl Senses {
             None => true,
         };
         if stale {
-            world.gather(p, self.horizon + GATHER_MARGIN, &mut self.near);
+            world.gather(p, self.horizon + GATHER_MARGIN, &mut self.gathered);
+            self.near.clear();
+            self.near
+                .extend(self.gathered.iter().map(|&j| Near::new(world.primitive(j))));
             self.gathered_at = Some(p);
         }
     }
@@ -102,10 +158,18 @@ impl Senses {
                 (first, n)
             }
         };
-        for k in 0..count {
-            let i = (first + k) % SONAR_COUNT;
-            let reading = self.cast_sonar(world, i, p, sin, cos);
-            self.ranges[i] = self.measure(reading, rng);
+        if count == SONAR_COUNT {
+            let readings = self.cast_ring(p, sin, cos);
+            for k in 0..count {
+                let i = (first + k) % SONAR_COUNT;
+                self.ranges[i] = self.measure(readings[i], rng);
+            }
+        } else {
+            for k in 0..count {
+                let i = (first + k) % SONAR_COUNT;
+                let reading = self.cast_sonar(i, p, sin, cos);
+                self.ranges[i] = self.measure(reading, rng);
+            }
         }
         &self.ranges
     }
@@ -120,25 +184,63 @@ impl Senses {
         let p = pose.position();
         self.refresh_neighbourhood(world, p);
         let (sin, cos) = sin_cos(pose.theta);
-        for i in 0..SONAR_COUNT {
-            let reading = self.cast_sonar(world, i, p, sin, cos);
-            self.ranges[i] = self.measure(reading, rng);
-        }
+        let readings = self.cast_ring(p, sin, cos);
+        self.ranges = readings.map(|r| self.measure(r, rng)); // in sonar order
         &self.ranges
     }
 
+    /// [`Senses::cast_sonar`] for the whole ring at once: the same tests in
+    /// the same order for each sonar (its rays in turn, each against the
+    /// short list in gather order), with the eight sonars side by side in the
+    /// innermost loop, where the compiler can use vector instructions.
     #[inline]
-    fn cast_sonar(&self, world: &World, i: usize, p: Point, sin: f64, cos: f64) -> f64 {
+    fn cast_ring(&self, p: Point, sin: f64, cos: f64) -> [f64; SONAR_COUNT] {
+        let mut best = [f64::INFINITY; SONAR_COUNT];
+        if self.near.is_empty() {
+            return best;
+        }
+        let g = &self.geometry;
+        let origins: [Point; SONAR_COUNT] =
+            std::array::from_fn(|i| to_world(p, g.origins[i], sin, cos));
+        for k in 0..g.rays {
+            let dirs: [Vector; SONAR_COUNT] =
+                std::array::from_fn(|i| rotate(g.directions[i * g.rays + k], sin, cos));
+            let limits: [f64; SONAR_COUNT] = std::array::from_fn(|i| best[i].min(self.cast_range));
+            for near in &self.near {
+                match *near {
+                    Near::Segment { a, e, .. } => {
+                        for i in 0..SONAR_COUNT {
+                            best[i] = best[i].min(ray_edge_t(origins[i], dirs[i], a, e, limits[i]));
+                        }
+                    }
+                    Near::Circle { c, r2, .. } => {
+                        for i in 0..SONAR_COUNT {
+                            best[i] =
+                                best[i].min(ray_circle_t(origins[i], dirs[i], c, r2, limits[i]));
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// The nearest echo of sonar `i` over its rays (∞ = none within the
+    /// cast range). Each ray sees only what is nearer than the best so far.
+    #[inline]
+    fn cast_sonar(&self, i: usize, p: Point, sin: f64, cos: f64) -> f64 {
         let origin = to_world(p, self.geometry.origins[i], sin, cos);
         let rays = self.geometry.rays;
         let mut best = f64::INFINITY;
         for d in &self.geometry.directions[i * rays..(i + 1) * rays] {
             let dir = rotate(*d, sin, cos);
             let limit = best.min(self.cast_range);
-            for &j in &self.near {
-                if let Some(t) = world.primitive(j).cast(origin, dir, limit) {
-                    best = best.min(t);
-                }
+            for near in &self.near {
+                let t = match *near {
+                    Near::Segment { a, e, .. } => ray_edge_t(origin, dir, a, e, limit),
+                    Near::Circle { c, r2, .. } => ray_circle_t(origin, dir, c, r2, limit),
+                };
+                best = best.min(t);
             }
         }
         best
@@ -167,9 +269,17 @@ impl Senses {
     pub fn clearance(&mut self, world: &World, p: Point) -> f64 {
         self.refresh_neighbourhood(world, p);
         let mut nearest = self.horizon;
-        for &j in &self.near {
-            nearest = nearest.min(world.primitive(j).distance(p));
+        let mut nearest_segment_sq = f64::INFINITY;
+        for near in &self.near {
+            match *near {
+                Near::Segment { a, e, l2 } => {
+                    nearest_segment_sq =
+                        nearest_segment_sq.min(point_edge_distance_squared(p, a, e, l2));
+                }
+                Near::Circle { c, r, .. } => nearest = nearest.min(((p - c).norm() - r).max(0.0)),
+            }
         }
+        nearest = nearest.min(nearest_segment_sq.sqrt());
         nearest - self.body_radius
     }
 }
@@ -180,4 +290,96 @@ pub fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
     let u1 = ((rng.next_u64() >> 11) + 1) as f64 * (1.0 / (1u64 << 53) as f64); // (0, 1]
     let u2 = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64); // [0, 1)
     libm::sqrt(-2.0 * libm::log(u1)) * libm::cos(std::f64::consts::TAU * u2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::RobotSpec;
+    use crate::world::WorldSpec;
+    use rand_core::SeedableRng;
+
+    /// The plain way: every primitive of the world, through `Primitive::cast`
+    /// and `Primitive::distance`, one sonar and one ray at a time.
+    fn reference(world: &World, robot: &Robot, range: f64, pose: Pose) -> ([f64; 8], f64) {
+        let g = SonarGeometry::new(robot);
+        let cast_range = range.min(robot.max_range);
+        let horizon = (g.reach + cast_range).max(robot.body_radius);
+        let (sin, cos) = sin_cos(pose.theta);
+        let p = pose.position();
+        let readings = std::array::from_fn(|i| {
+            let origin = to_world(p, g.origins[i], sin, cos);
+            let mut best = f64::INFINITY;
+            for d in &g.directions[i * g.rays..(i + 1) * g.rays] {
+                let dir = rotate(*d, sin, cos);
+                let limit = best.min(cast_range);
+                for prim in world.primitives() {
+                    if let Some(t) = prim.cast(origin, dir, limit) {
+                        best = best.min(t);
+                    }
+                }
+            }
+            best
+        });
+        let nearest = world
+            .primitives()
+            .iter()
+            .map(|prim| prim.distance(p))
+            .fold(horizon, f64::min);
+        (readings, nearest - robot.body_radius)
+    }
+
+    #[test]
+    fn the_fast_ring_and_clearance_equal_the_plain_loops_bit_for_bit() {
+        let world: WorldSpec = serde_json::from_str(
+            r#"{"obstacles":[
+                {"type":"segment","from":[-1,0.5],"to":[1,0.5]},
+                {"type":"segment","from":[0.3,-1],"to":[0.3,1]},
+                {"type":"polygon","points":[[-0.6,-0.6],[-0.2,-0.6],[-0.2,-0.2]]},
+                {"type":"circle","center":[0.5,-0.4],"radius":0.15},
+                {"type":"circle","center":[-0.5,0.2],"radius":0.05}]}"#,
+        )
+        .unwrap();
+        let world = world.build().unwrap();
+        let mut x: u64 = 0x1234_5678_9abc_def1;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for rays in [1, 2, 5, 9] {
+            let robot = RobotSpec {
+                beam_rays: Some(rays),
+                noise_sigma: Some(0.0),
+                min_range: Some(0.0),
+                ..RobotSpec::default()
+            }
+            .build()
+            .unwrap();
+            for range in [0.3, 1.0] {
+                let mut senses = Senses::new(&robot, range);
+                let mut rng = ChaCha8Rng::seed_from_u64(1);
+                for _ in 0..20_000 {
+                    let pose = Pose {
+                        x: next() * 2.4 - 1.2,
+                        y: next() * 2.4 - 1.2,
+                        theta: next() * 6.4 - 3.2,
+                    };
+                    let (readings, clearance) = reference(&world, &robot, range, pose);
+                    let got = *senses.sense(&world, pose, &mut rng);
+                    for i in 0..SONAR_COUNT {
+                        let want = senses.measure(readings[i], &mut rng); // noise-free
+                        assert_eq!(
+                            got[i].to_bits(),
+                            want.to_bits(),
+                            "{rays} rays, sonar {i}, {pose:?}"
+                        );
+                    }
+                    let c = senses.clearance(&world, pose.position());
+                    assert_eq!(c.to_bits(), clearance.to_bits(), "clearance at {pose:?}");
+                }
+            }
+        }
+    }
 }
