@@ -109,7 +109,9 @@ pub fn run_episode<O: Observer + ?Sized>(
     let mut clearance_sum = 0.0;
     let mut clearance = senses.clearance(world, pose.position());
     let mut stall = StallDetector::new(pose.position(), 0.0);
-    let mut cycle = CycleDetector::new((goal - pose.position()).norm());
+    // Distance to the goal from the current pose (updated after each move).
+    let mut goal_distance = (goal - pose.position()).norm();
+    let mut cycle = CycleDetector::new(goal_distance);
     let mut last_mode = Mode::Real;
     let mut collided = false;
     let mut cycled = false;
@@ -135,7 +137,6 @@ pub fn run_episode<O: Observer + ?Sized>(
         }
         last_mode = tel.mode;
         m.max_abs_delta_rad = m.max_abs_delta_rad.max(tel.delta.abs());
-        let goal_distance = (goal - pose.position()).norm();
 
         let ended = if goal_distance <= scenario.goal_tolerance {
             Some(Outcome::ReachedGoal)
@@ -221,7 +222,7 @@ pub fn run_episode<O: Observer + ?Sized>(
         m.min_clearance_m = m.min_clearance_m.min(clearance);
         clearance_sum += clearance;
         let t_next = m.steps as f64 * dt;
-        let goal_distance = (goal - pose.position()).norm();
+        goal_distance = (goal - pose.position()).norm();
         stalled = stall.update(pose.position(), t_next);
         cycled = cycle.update(pose.position(), pose.theta, goal_distance, moved);
     };
