@@ -25,12 +25,16 @@ pub struct Limits {
     pub episode_workers: usize,
     /// Tuning jobs run at once (they share one rayon pool).
     pub tuning_workers: usize,
+    /// Comparison jobs run at once (on the tuning jobs' rayon pool).
+    pub comparison_workers: usize,
     /// Threads of the rayon pool that evaluates GA generations.
     pub tuning_threads: usize,
     /// Queued plus running episodes accepted before `POST /v1/episodes` answers 503.
     pub episode_queue: u64,
     /// Queued plus running tuning jobs accepted before `POST /v1/tuning-jobs` answers 503.
     pub tuning_queue: u64,
+    /// Queued plus running comparisons accepted before `POST /v1/comparisons` answers 503.
+    pub comparison_queue: u64,
     /// How long a claim holds a job without a heartbeat; a killed server's
     /// jobs are taken over this long after it died.
     pub lease: Duration,
@@ -42,6 +46,8 @@ pub struct Limits {
 pub const DEFAULT_EPISODE_QUEUE: u64 = 256;
 /// Default capacity of the tuning queue.
 pub const DEFAULT_TUNING_QUEUE: u64 = 16;
+/// Default capacity of the comparison queue.
+pub const DEFAULT_COMPARISON_QUEUE: u64 = 16;
 /// Default lease.
 pub const DEFAULT_LEASE: Duration = Duration::from_secs(15);
 
@@ -51,9 +57,11 @@ impl Default for Limits {
         Limits {
             episode_workers: cpus,
             tuning_workers: 1,
+            comparison_workers: 1,
             tuning_threads: cpus,
             episode_queue: DEFAULT_EPISODE_QUEUE,
             tuning_queue: DEFAULT_TUNING_QUEUE,
+            comparison_queue: DEFAULT_COMPARISON_QUEUE,
             lease: DEFAULT_LEASE,
             retry_after_secs: 2,
         }

@@ -25,7 +25,8 @@ into the request body. Limits: request bodies 8 MiB (413); pages of 1–100 item
 episode `max_steps` 1–1 000 000 (default 30 000); 256 queued or running episodes and 16 \
 tuning jobs by default (503 with `Retry-After` beyond); tuning population 4–512, generations \
 1–1000, 1–32 scenarios, 1–8 episode seeds, `max_steps` 1–100 000, at most 2 000 000 \
-episodes per run; non-streaming requests time out after 60 s (503).",
+episodes per run; comparisons of 1–32 scenarios, 1–16 controllers and 1–16 seeds, at most \
+2000 runs, 16 queued or running by default; non-streaming requests time out after 60 s (503).",
         license(name = "MIT OR Apache-2.0"),
     ),
     tags(
@@ -34,6 +35,7 @@ episodes per run; non-streaming requests time out after 60 s (503).",
         (name = "episodes", description = "One controller in one scenario, simulated"),
         (name = "tuning", description = "GA tuning of the genetic-fuzzy navigator"),
         (name = "controllers", description = "Built-in and tuned controllers"),
+        (name = "comparisons", description = "Controllers × scenarios × seeds as one table"),
     )
 )]
 struct ApiDoc;

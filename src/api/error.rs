@@ -132,6 +132,11 @@ impl ApiError {
         )
     }
 
+    /// 409: the resource is not in a state that allows this (yet).
+    pub fn conflict(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::CONFLICT, "conflict", detail)
+    }
+
     /// 413: the body is larger than the documented limit.
     pub fn payload_too_large(limit: usize) -> Self {
         Self::new(
@@ -232,7 +237,7 @@ impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
             StoreError::NotFound { entity, id } => ApiError::not_found(entity, &id),
-            StoreError::Conflict(detail) => ApiError::new(StatusCode::CONFLICT, "conflict", detail),
+            StoreError::Conflict(detail) => ApiError::conflict(detail),
             StoreError::InvalidCursor => {
                 ApiError::bad_parameter("cursor", "not a cursor this server handed out")
             }

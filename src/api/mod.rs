@@ -20,8 +20,11 @@
 //! | queued + running episodes | 256 by default (503 + `Retry-After` beyond) |
 //! | queued + running tuning jobs | 16 by default |
 //! | tuning | see `POST /v1/tuning-jobs` |
+//! | queued + running comparisons | 16 by default |
+//! | comparison | 1–32 scenarios, 1–16 controllers, 1–16 seeds, ≤ 2000 runs |
 //! | non-streaming request time | 60 s (503) |
 
+mod comparisons;
 mod controllers;
 mod docs;
 mod episodes;
@@ -113,6 +116,7 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .merge(trajectory::router())
         .merge(tuning::router())
         .merge(controllers::router())
+        .merge(comparisons::router())
 }
 
 /// The whole application: API, `/openapi.json`, `/docs`, problem+json

@@ -7,6 +7,8 @@
 //!   how many wait.
 //! * **Tuning jobs** run generation by generation on one shared rayon pool
 //!   sized to the machine.
+//! * **Comparisons** run every (controller, scenario, seed) episode of their
+//!   table on that same pool, one scenario at a time.
 //! * A **reaper** requeues jobs whose lease expired (a killed server's), at
 //!   startup and every half lease.
 //! * The [`Hub`] wakes streams and idle workers; the store stays the source
@@ -16,11 +18,15 @@
 //! point and are handed back to the queue (resumable), and
 //! [`Workers::join`] returns once all of them have.
 
+mod comparison;
 mod episode;
 mod hub;
 mod keeper;
 mod tuning;
 
+pub use comparison::{
+    ComparedController, ComparedScenario, ComparisonPayload, build as build_comparison,
+};
 pub use episode::{CHUNK_SAMPLES, EpisodePayload, EpisodeResult};
 pub use hub::{Hub, POLL};
 pub use keeper::{LeaseKeeper, StopFlags, StopReason};
@@ -136,6 +142,7 @@ impl Workers {
         for (kind, count) in [
             (JobKind::Episode, limits.episode_workers),
             (JobKind::Tuning, limits.tuning_workers),
+            (JobKind::Comparison, limits.comparison_workers),
         ] {
             for i in 0..count {
                 let worker = Worker {
@@ -180,11 +187,7 @@ async fn claim_loop(worker: Worker, kind: JobKind) {
                 match kind {
                     JobKind::Episode => episode::run(&worker, job).await,
                     JobKind::Tuning => tuning::run(&worker, job).await,
-                    JobKind::Comparison => {
-                        worker
-                            .fail(&job, "comparison jobs are not supported yet")
-                            .await
-                    }
+                    JobKind::Comparison => comparison::run(&worker, job).await,
                 }
             }
             Ok(None) => {

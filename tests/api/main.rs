@@ -4,6 +4,7 @@
 
 mod helpers;
 
+mod comparisons;
 mod concurrency;
 mod controllers;
 mod episodes;
