@@ -20,6 +20,7 @@
 //! | queued + running episodes | 256 by default (503 + `Retry-After` beyond) |
 //! | queued + running tuning jobs | 16 by default |
 //! | tuning | see `POST /v1/tuning-jobs` |
+//! | scenarios per import | 1000, and 67 108 864 grid cells stored in all |
 //! | queued + running comparisons | 16 by default |
 //! | comparison | 1–32 scenarios, 1–16 controllers, 1–16 seeds, ≤ 2000 runs |
 //! | non-streaming request time | 60 s (503) |
@@ -30,6 +31,7 @@ mod docs;
 mod episodes;
 mod error;
 mod health;
+mod import;
 mod pagination;
 mod scenarios;
 mod trajectory;
@@ -112,6 +114,7 @@ fn api_routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(docs::base())
         .merge(health::router())
         .merge(scenarios::router())
+        .merge(import::router())
         .merge(episodes::router())
         .merge(trajectory::router())
         .merge(tuning::router())

@@ -54,6 +54,32 @@ impl Store {
         from_row(&row)
     }
 
+    /// Stores several scenario documents in one transaction (all or none),
+    /// in order; they share one insertion time.
+    pub async fn insert_scenarios(
+        &self,
+        scenarios: &[(Option<String>, Value)],
+    ) -> Result<Vec<ScenarioRecord>, StoreError> {
+        let now = clock::now();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut records = Vec::with_capacity(scenarios.len());
+        for (name, document) in scenarios {
+            let row = sqlx::query(
+                "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, $2, $3, $4)
+                 RETURNING id, name, document, created_at",
+            )
+            .bind(uuid::Uuid::new_v4().to_string())
+            .bind(name.as_deref())
+            .bind(clock::json_text(document))
+            .bind(&now)
+            .fetch_one(&mut *tx)
+            .await?;
+            records.push(from_row(&row)?);
+        }
+        tx.commit().await?;
+        Ok(records)
+    }
+
     /// The scenario with this id, if stored.
     pub async fn get_scenario(&self, id: &str) -> Result<Option<ScenarioRecord>, StoreError> {
         let row = sqlx::query("SELECT id, name, document, created_at FROM scenarios WHERE id = $1")

@@ -10,6 +10,7 @@ mod controllers;
 mod episodes;
 mod errors;
 mod health;
+mod import;
 mod openapi;
 mod restart;
 mod scenarios;

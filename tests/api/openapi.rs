@@ -35,6 +35,7 @@ async fn the_openapi_document_lists_every_route_of_the_contract() {
         "/v1/tuning-jobs/{id}/cancel",
         "/v1/controllers",
         "/v1/controllers/{id}",
+        "/v1/scenarios/import",
         "/v1/comparisons",
         "/v1/comparisons/{id}",
         "/v1/comparisons/{id}/plot.svg",
