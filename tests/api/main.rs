@@ -4,11 +4,13 @@
 
 mod helpers;
 
+mod comparisons;
 mod concurrency;
 mod controllers;
 mod episodes;
 mod errors;
 mod health;
+mod import;
 mod openapi;
 mod restart;
 mod scenarios;
