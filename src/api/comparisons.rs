@@ -21,7 +21,7 @@ use utoipa_axum::routes;
 
 use super::episodes::location;
 use super::error::{ApiError, Json, Problem};
-use super::pagination::{List, ListParams, Page, stored_page};
+use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, controllers, scenarios};
 use crate::jobs::{ComparedController, ComparedScenario, ComparisonPayload};
 use crate::nav::{ControllerKind, ControllerSpec};
@@ -213,10 +213,7 @@ fn from_job(job: &JobRecord) -> Result<Comparison, ApiError> {
 }
 
 async fn find_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
-    match state.store.get_job(id).await? {
-        Some(job) if job.kind == JobKind::Comparison => Ok(job),
-        _ => Err(ApiError::not_found("comparison", id)),
-    }
+    super::job_views::find_job_of(state, JobKind::Comparison, "comparison", id).await
 }
 
 /// `label`, or `label#2`, `label#3`… if an earlier entry took it.
@@ -473,15 +470,9 @@ async fn list_comparisons(
     State(state): State<AppState>,
     list: List,
 ) -> Result<Json<Page<Comparison>>, ApiError> {
-    let page = stored_page(&list, |req| async move {
-        state.store.list_jobs(Some(JobKind::Comparison), &req).await
-    })
-    .await?;
-    let items = page.items.iter().map(from_job).collect::<Result<_, _>>()?;
-    Ok(Json(Page {
-        items,
-        next_cursor: page.next_cursor,
-    }))
+    Ok(Json(
+        super::job_views::job_page(&state, JobKind::Comparison, &list, from_job).await?,
+    ))
 }
 
 /// One comparison; `results` is filled once it has completed.

@@ -14,7 +14,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::error::{ApiError, Json, Problem};
-use super::pagination::{List, ListParams, Page, stored_page};
+use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, controllers, scenarios};
 use crate::jobs::{EpisodePayload, EpisodeResult};
 use crate::nav::ControllerSpec;
@@ -140,10 +140,7 @@ pub(super) fn from_job(job: &JobRecord) -> Result<Episode, ApiError> {
 
 /// The episode job with this id (404 for any other job or none).
 pub(super) async fn find_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
-    match state.store.get_job(id).await? {
-        Some(job) if job.kind == JobKind::Episode => Ok(job),
-        _ => Err(ApiError::not_found("episode", id)),
-    }
+    super::job_views::find_job_of(state, JobKind::Episode, "episode", id).await
 }
 
 fn either_or<'a, T>(
@@ -284,15 +281,9 @@ async fn list_episodes(
     State(state): State<AppState>,
     list: List,
 ) -> Result<Json<Page<Episode>>, ApiError> {
-    let page = stored_page(&list, |req| async move {
-        state.store.list_jobs(Some(JobKind::Episode), &req).await
-    })
-    .await?;
-    let items = page.items.iter().map(from_job).collect::<Result<_, _>>()?;
-    Ok(Json(Page {
-        items,
-        next_cursor: page.next_cursor,
-    }))
+    Ok(Json(
+        super::job_views::job_page(&state, JobKind::Episode, &list, from_job).await?,
+    ))
 }
 
 /// One episode.

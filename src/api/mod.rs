@@ -32,6 +32,7 @@ mod episodes;
 mod error;
 mod health;
 mod import;
+mod job_views;
 mod pagination;
 mod scenarios;
 mod trajectory;

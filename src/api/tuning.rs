@@ -22,7 +22,7 @@ use utoipa_axum::routes;
 
 use super::episodes::location;
 use super::error::{ApiError, Json, Problem};
-use super::pagination::{List, ListParams, Page, stored_page};
+use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, scenarios};
 use crate::jobs::{Hub, TuningPayload};
 use crate::scenario::ScenarioSpec;
@@ -184,10 +184,7 @@ fn from_job(job: &JobRecord) -> Result<TuningJob, ApiError> {
 }
 
 async fn find_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
-    match state.store.get_job(id).await? {
-        Some(job) if job.kind == JobKind::Tuning => Ok(job),
-        _ => Err(ApiError::not_found("tuning job", id)),
-    }
+    super::job_views::find_job_of(state, JobKind::Tuning, "tuning job", id).await
 }
 
 /// Submit a tuning job.
@@ -322,15 +319,9 @@ async fn list_tuning_jobs(
     State(state): State<AppState>,
     list: List,
 ) -> Result<Json<Page<TuningJob>>, ApiError> {
-    let page = stored_page(&list, |req| async move {
-        state.store.list_jobs(Some(JobKind::Tuning), &req).await
-    })
-    .await?;
-    let items = page.items.iter().map(from_job).collect::<Result<_, _>>()?;
-    Ok(Json(Page {
-        items,
-        next_cursor: page.next_cursor,
-    }))
+    Ok(Json(
+        super::job_views::job_page(&state, JobKind::Tuning, &list, from_job).await?,
+    ))
 }
 
 /// One tuning job.

@@ -1,0 +1,39 @@
+//! What the three job resources (episodes, tuning jobs, comparisons) share:
+//! finding a job of one kind by id, and a page of them turned into their
+//! wire views. Each resource keeps its own handlers, because each carries its
+//! own OpenAPI annotations.
+
+use super::AppState;
+use super::error::ApiError;
+use super::pagination::{List, Page, stored_page};
+use crate::store::{JobKind, JobRecord};
+
+/// The job of `kind` with this id; a 404 naming `noun` for any other job or none.
+pub(super) async fn find_job_of(
+    state: &AppState,
+    kind: JobKind,
+    noun: &str,
+    id: &str,
+) -> Result<JobRecord, ApiError> {
+    match state.store.get_job(id).await? {
+        Some(job) if job.kind == kind => Ok(job),
+        _ => Err(ApiError::not_found(noun, id)),
+    }
+}
+
+/// One page of the jobs of `kind`, newest first, each through `view`.
+pub(super) async fn job_page<T>(
+    state: &AppState,
+    kind: JobKind,
+    list: &List,
+    view: fn(&JobRecord) -> Result<T, ApiError>,
+) -> Result<Page<T>, ApiError> {
+    let page = stored_page(list, |req| async move {
+        state.store.list_jobs(Some(kind), &req).await
+    })
+    .await?;
+    Ok(Page {
+        items: page.items.iter().map(view).collect::<Result<_, _>>()?,
+        next_cursor: page.next_cursor,
+    })
+}
