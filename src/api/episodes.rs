@@ -316,9 +316,6 @@ async fn cancel_episode(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    find_job(&state, &id).await?;
-    state.store.request_cancel(&id).await?;
-    state.hub.notify_cancel(&id);
-    let job = find_job(&state, &id).await?;
+    let job = super::job_views::cancel_job_of(&state, JobKind::Episode, "episode", &id).await?;
     Ok((StatusCode::ACCEPTED, Json(from_job(&job)?)))
 }

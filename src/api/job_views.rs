@@ -1,6 +1,6 @@
 //! What the three job resources (episodes, tuning jobs, comparisons) share:
-//! finding a job of one kind by id, and a page of them turned into their
-//! wire views. Each resource keeps its own handlers, because each carries its
+//! finding a job of one kind by id, a page of them turned into their wire
+//! views, cancelling one, and reading a reconnecting stream's `Last-Event-ID`. Each resource keeps its own handlers, because each carries its
 //! own OpenAPI annotations.
 
 use super::AppState;
@@ -36,4 +36,26 @@ pub(super) async fn job_page<T>(
         items: page.items.iter().map(view).collect::<Result<_, _>>()?,
         next_cursor: page.next_cursor,
     })
+}
+
+/// Requests cancellation of the job of `kind` (a queued one is cancelled at
+/// once, a running one at its next safe point) and returns the job as it is now.
+pub(super) async fn cancel_job_of(
+    state: &AppState,
+    kind: JobKind,
+    noun: &str,
+    id: &str,
+) -> Result<JobRecord, ApiError> {
+    find_job_of(state, kind, noun, id).await?;
+    state.store.request_cancel(id).await?;
+    state.hub.notify_cancel(id);
+    find_job_of(state, kind, noun, id).await
+}
+
+/// The `Last-Event-ID` a reconnecting SSE client sent, if it is a number.
+pub(super) fn last_event_id<N: std::str::FromStr>(headers: &axum::http::HeaderMap) -> Option<N> {
+    headers
+        .get("last-event-id")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<N>().ok())
 }

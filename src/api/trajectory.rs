@@ -116,10 +116,7 @@ async fn get_trajectory(
     let job = find_job(&state, &id).await?;
     match format {
         Format::EventStream => {
-            let after = headers
-                .get("last-event-id")
-                .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.trim().parse::<u64>().ok());
+            let after = super::job_views::last_event_id::<u64>(&headers);
             let start = after.map_or(0, |n| n + 1);
             let (tx, rx) = mpsc::channel(64);
             tokio::spawn(stream_events(state, id, start, tx));

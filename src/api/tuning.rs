@@ -355,10 +355,7 @@ async fn cancel_tuning_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    find_job(&state, &id).await?;
-    state.store.request_cancel(&id).await?;
-    state.hub.notify_cancel(&id);
-    let job = find_job(&state, &id).await?;
+    let job = super::job_views::cancel_job_of(&state, JobKind::Tuning, "tuning job", &id).await?;
     Ok((StatusCode::ACCEPTED, Json(from_job(&job)?)))
 }
 
@@ -384,10 +381,7 @@ async fn tuning_events(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     find_job(&state, &id).await?;
-    let after = headers
-        .get("last-event-id")
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.trim().parse::<i64>().ok());
+    let after = super::job_views::last_event_id::<i64>(&headers);
     let (tx, rx) = mpsc::channel(64);
     tokio::spawn(stream_events(state, id, after, tx));
     Ok(Sse::new(ReceiverStream::new(rx))
