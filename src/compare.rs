@@ -86,22 +86,19 @@ pub fn compare(
             .collect()
     });
     let mut rows = Vec::new();
-    for (c, (controller, _)) in controllers.iter().enumerate() {
-        for (s, (scenario_name, scenario)) in scenarios.iter().enumerate() {
-            let runs: Vec<&EpisodeReport> = jobs
-                .iter()
-                .zip(&reports)
-                .filter(|((jc, js, _), _)| *jc == c && *js == s)
-                .map(|(_, r)| r)
-                .collect();
-            rows.push(aggregate(
-                controller,
-                scenario_name,
-                scenario,
-                &runs,
-                shortest[s],
-            ));
-        }
+    // `jobs` is controller-major, then scenario, then seed: one chunk per cell.
+    let cells = reports.chunks(seeds.len().max(1));
+    let cell_names = controllers
+        .iter()
+        .flat_map(|(c, _)| scenarios.iter().enumerate().map(move |(s, sc)| (c, s, sc)));
+    for (runs, (controller, s, (scenario_name, scenario))) in cells.zip(cell_names) {
+        rows.push(aggregate(
+            controller,
+            scenario_name,
+            scenario,
+            runs,
+            shortest[s],
+        ));
     }
     rows
 }
@@ -115,11 +112,11 @@ fn aggregate(
     controller: &str,
     scenario_name: &str,
     scenario: &Scenario,
-    runs: &[&EpisodeReport],
+    runs: &[EpisodeReport],
     shortest: Option<f64>,
 ) -> ComparisonRow {
     let d0 = (scenario.goal - scenario.start.position()).norm();
-    let ok: Vec<&&EpisodeReport> = runs
+    let ok: Vec<&EpisodeReport> = runs
         .iter()
         .filter(|r| r.outcome == Some(Outcome::ReachedGoal))
         .collect();

@@ -132,24 +132,6 @@ impl FuzzyParams {
         ]
     }
 
-    /// Sets the tunable fields from values in [`FUZZY_BOUNDS`] order.
-    pub fn set_values(&mut self, v: &[f64; 12]) {
-        [
-            self.obstacle_range,
-            self.proximity_floor,
-            self.overlap_weight,
-            self.target_saturation,
-            self.side_hysteresis,
-            self.steer_front_side,
-            self.steer_side,
-            self.speed_low,
-            self.speed_normal,
-            self.speed_high,
-            self.heading_time_constant,
-            self.max_turn_rate,
-        ] = *v;
-    }
-
     /// Checks every field against its bounds and the orderings
     /// (`proximity_floor < obstacle_range`, `speed_low ≤ speed_normal ≤ speed_high`,
     /// `steer_front_side ≤ steer_side`). Pointers are `{prefix}/{field}`.

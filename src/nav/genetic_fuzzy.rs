@@ -115,23 +115,6 @@ impl SwitchingParams {
         ]
     }
 
-    /// Sets the tunable fields from [`SWITCHING_BOUNDS`] order.
-    pub fn set_values(&mut self, v: &[f64; 11]) {
-        [
-            self.trigger_front,
-            self.trigger_side_front,
-            self.shift_rate,
-            self.bearing_front,
-            self.bearing_wall_front,
-            self.bearing_lost,
-            self.bearing_close,
-            self.leave_tolerance,
-            self.min_episode_time,
-            self.min_episode_shift,
-            self.retrigger_cooldown,
-        ] = *v;
-    }
-
     fn bearings(&self) -> ShiftBearings {
         ShiftBearings {
             front: self.bearing_front,

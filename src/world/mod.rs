@@ -151,10 +151,13 @@ impl World {
     /// Exact distance from `p` to the nearest obstacle boundary, up to `horizon`
     /// (returned when nothing is nearer).
     pub fn distance_within(&self, p: Point, horizon: f64) -> f64 {
-        let mut near = Vec::new();
-        self.gather(p, horizon, &mut near);
-        near.iter()
-            .map(|&i| self.primitive(i).distance(p))
+        let query = Aabb::new(
+            Point::new(p.x - horizon, p.y - horizon),
+            Point::new(p.x + horizon, p.y + horizon),
+        );
+        self.bvh
+            .intersect_aabb(&query)
+            .map(|i| self.primitive(i).distance(p))
             .fold(horizon, f64::min)
     }
 
