@@ -74,6 +74,33 @@ pub struct Scenario {
     pub goal_tolerance: f64,
 }
 
+/// Records why the body cannot stand at `start` or `goal` in `world`: inside
+/// a solid, or nearer an obstacle than `body_radius`. Pointers `/start`, `/goal`.
+pub fn check_placement(
+    world: &World,
+    body_radius: f64,
+    start: Point,
+    goal: Point,
+    v: &mut Validator,
+) {
+    let r = body_radius;
+    for (p, at, what) in [(start, "/start", "start"), (goal, "/goal", "goal")] {
+        if world.is_inside_solid(p) {
+            v.error(at, format!("the {what} lies inside an obstacle"));
+            continue;
+        }
+        let clearance = world.distance_within(p, r + 1.0);
+        if clearance < r {
+            v.error(
+                at,
+                format!(
+                    "the robot's body (radius {r} m) at the {what} overlaps an obstacle: the nearest is {clearance:.3} m away"
+                ),
+            );
+        }
+    }
+}
+
 impl ScenarioSpec {
     /// Validates everything and builds the world. Pointers are relative to the
     /// scenario object (`/world/obstacles/3/radius`, `/start`, …).
@@ -133,22 +160,7 @@ impl ScenarioSpec {
         let (world, robot) = (world.expect("checked"), robot.expect("checked"));
         let start = Point::new(self.start.x, self.start.y);
         let goal = Point::new(self.goal.x, self.goal.y);
-        let r = robot.body_radius;
-        for (p, at, what) in [(start, "/start", "start"), (goal, "/goal", "goal")] {
-            if world.is_inside_solid(p) {
-                v.error(at, format!("the {what} lies inside an obstacle"));
-                continue;
-            }
-            let clearance = world.distance_within(p, r + 1.0);
-            if clearance < r {
-                v.error(
-                    at,
-                    format!(
-                        "the robot's body (radius {r} m) at the {what} overlaps an obstacle: the nearest is {clearance:.3} m away"
-                    ),
-                );
-            }
-        }
+        check_placement(&world, robot.body_radius, start, goal, &mut v);
         if (goal - start).norm() <= goal_tolerance {
             v.error("/goal", "the goal lies within goal_tolerance of the start");
         }

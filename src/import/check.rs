@@ -38,26 +38,11 @@ impl ProblemChecker {
             grid: None,
         };
         problem.scenario(&empty).build()?;
-        // The rules that do, with the builder's messages.
+        // The rules that do: the builder's own, on the world built once.
         let mut v = Validator::new();
-        let r = self.body_radius;
         let start = Point::new(problem.start.x, problem.start.y);
         let goal = Point::new(problem.goal.x, problem.goal.y);
-        for (p, at, what) in [(start, "/start", "start"), (goal, "/goal", "goal")] {
-            if self.world.is_inside_solid(p) {
-                v.error(at, format!("the {what} lies inside an obstacle"));
-                continue;
-            }
-            let clearance = self.world.distance_within(p, r + 1.0);
-            if clearance < r {
-                v.error(
-                    at,
-                    format!(
-                        "the robot's body (radius {r} m) at the {what} overlaps an obstacle: the nearest is {clearance:.3} m away"
-                    ),
-                );
-            }
-        }
+        crate::scenario::check_placement(&self.world, self.body_radius, start, goal, &mut v);
         v.finish()
     }
 }
