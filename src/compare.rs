@@ -22,11 +22,14 @@ use crate::tuning::episode_score;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use utoipa::ToSchema;
 
-/// One controller × scenario cell of a comparison.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One controller × scenario cell of a comparison (also the wire shape of
+/// `GET /v1/comparisons/{id}`'s `results`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ComparisonRow {
-    /// The controller's label.
+    /// The controller's label: its kind, or its id when named by
+    /// `controller_id` (`#2`, `#3`… for repeats).
     pub controller: String,
     /// The scenario's label.
     pub scenario: String,
@@ -46,7 +49,8 @@ pub struct ComparisonRow {
     pub path_efficiency: Option<f64>,
     /// Mean Σ|Δθ| of the successful runs, radians.
     pub total_turn_rad: Option<f64>,
-    /// Smallest body clearance over all runs, metres.
+    /// Smallest body clearance over all runs, metres (finite: clearance
+    /// saturates at the sensing horizon).
     pub min_clearance_m: f64,
     /// Mean episode score (higher is better).
     pub mean_score: f64,

@@ -15,6 +15,8 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+
+use crate::compare::ComparisonRow;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -81,36 +83,6 @@ pub struct ComparisonRequest {
     pub max_steps: Option<u64>,
 }
 
-/// One controller × scenario cell of the table.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct ComparisonResult {
-    /// The controller's label: its kind, or its id when named by
-    /// `controller_id` (`#2`, `#3`… for repeats).
-    pub controller: String,
-    /// The scenario's label: its id, its name, or `scenario-<i>`.
-    pub scenario: String,
-    /// Runs (one per seed).
-    pub runs: usize,
-    /// Fraction of runs that reached the goal, 0 to 1.
-    pub success_rate: f64,
-    /// Failed runs by outcome (`collision`, `stall`, `limit_cycle`, `timeout`).
-    pub failures: BTreeMap<String, usize>,
-    /// Mean simulated time of the successful runs, seconds.
-    pub mean_time_s: Option<f64>,
-    /// Mean path length of the successful runs, metres.
-    pub mean_path_length_m: Option<f64>,
-    /// Shortest collision-free path for the body, metres (null if none exists).
-    pub shortest_path_m: Option<f64>,
-    /// Mean of shortest / actual path length over the successful runs.
-    pub path_efficiency: Option<f64>,
-    /// Mean Σ|Δθ| of the successful runs, radians.
-    pub total_turn_rad: Option<f64>,
-    /// Smallest body clearance over all runs, metres (null if unbounded).
-    pub min_clearance_m: Option<f64>,
-    /// Mean episode score (the tuning fitness's; higher is better).
-    pub mean_score: f64,
-}
-
 /// A controller as the comparison runs it.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ComparisonController {
@@ -133,7 +105,7 @@ pub struct Comparison {
     /// Where it is in its life.
     pub status: Status,
     /// One entry per controller × scenario, controller-major; `null` until completed.
-    pub results: Option<Vec<ComparisonResult>>,
+    pub results: Option<Vec<ComparisonRow>>,
     /// The scenarios' labels, in order.
     pub scenarios: Vec<String>,
     /// The ids the scenarios were named by, if any.
@@ -177,7 +149,7 @@ fn from_job(job: &JobRecord) -> Result<Comparison, ApiError> {
         .as_ref()
         .and_then(|r| r.get("results"))
         .cloned()
-        .map(serde_json::from_value::<Vec<ComparisonResult>>)
+        .map(serde_json::from_value::<Vec<ComparisonRow>>)
         .transpose()
         .map_err(|e| ApiError::internal(format!("comparison {} result: {e}", job.id)))?;
     let ids: Vec<String> = payload
