@@ -144,9 +144,6 @@ impl Senses {
         pose: Pose,
         rng: &mut ChaCha8Rng,
     ) -> &[f64; SONAR_COUNT] {
-        let p = pose.position();
-        self.refresh_neighbourhood(world, p);
-        let (sin, cos) = sin_cos(pose.theta);
         let (first, count) = match &mut self.round_robin {
             None => (0, SONAR_COUNT),
             Some(rr) => {
@@ -158,6 +155,32 @@ impl Senses {
                 (first, n)
             }
         };
+        self.fire(world, pose, rng, first, count)
+    }
+
+    /// Fires every sonar at once (used for the first cycle of an episode).
+    pub fn sense_all(
+        &mut self,
+        world: &World,
+        pose: Pose,
+        rng: &mut ChaCha8Rng,
+    ) -> &[f64; SONAR_COUNT] {
+        self.fire(world, pose, rng, 0, SONAR_COUNT)
+    }
+
+    /// Fires `count` sonars starting at `first` (wrapping), measuring them in
+    /// that order; the whole ring is cast at once when all eight fire.
+    fn fire(
+        &mut self,
+        world: &World,
+        pose: Pose,
+        rng: &mut ChaCha8Rng,
+        first: usize,
+        count: usize,
+    ) -> &[f64; SONAR_COUNT] {
+        let p = pose.position();
+        self.refresh_neighbourhood(world, p);
+        let (sin, cos) = sin_cos(pose.theta);
         if count == SONAR_COUNT {
             let readings = self.cast_ring(p, sin, cos);
             for k in 0..count {
@@ -171,21 +194,6 @@ impl Senses {
                 self.ranges[i] = self.measure(reading, rng);
             }
         }
-        &self.ranges
-    }
-
-    /// Fires every sonar at once (used for the first cycle of an episode).
-    pub fn sense_all(
-        &mut self,
-        world: &World,
-        pose: Pose,
-        rng: &mut ChaCha8Rng,
-    ) -> &[f64; SONAR_COUNT] {
-        let p = pose.position();
-        self.refresh_neighbourhood(world, p);
-        let (sin, cos) = sin_cos(pose.theta);
-        let readings = self.cast_ring(p, sin, cos);
-        self.ranges = readings.map(|r| self.measure(r, rng)); // in sonar order
         &self.ranges
     }
 
