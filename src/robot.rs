@@ -23,6 +23,10 @@
 //! computed out to what the controller uses (its 0.30 m clip, never beyond
 //! `max_range`), since nothing farther changes any decision.
 
+// The OpenAPI bounds of angles are literals (utoipa's `#[schema]` takes no
+// paths): ±π and π/2 written out, exactly the validator's bounds.
+#![allow(clippy::approx_constant)]
+
 use crate::geometry::{Point, Vector, deg, sin_cos};
 use crate::validation::{ValidationErrors, Validator};
 use serde::{Deserialize, Serialize};
@@ -36,11 +40,14 @@ pub const SONAR_COUNT: usize = 8;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SonarMount {
-    /// Forward offset, metres.
+    /// Forward offset, metres (±1).
+    #[schema(minimum = -1.0, maximum = 1.0)]
     pub x: f64,
-    /// Leftward offset, metres.
+    /// Leftward offset, metres (±1).
+    #[schema(minimum = -1.0, maximum = 1.0)]
     pub y: f64,
-    /// Heading relative to the robot's, radians, CCW positive.
+    /// Heading relative to the robot's, radians, CCW positive (±π).
+    #[schema(minimum = -3.141592653589793, maximum = 3.141592653589793)]
     pub heading: f64,
 }
 
@@ -94,51 +101,66 @@ pub const P3DX_SONARS: [SonarMount; SONAR_COUNT] = [
 pub struct RobotSpec {
     /// Body radius, metres (0.05–2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.05, maximum = 2.0)]
     pub body_radius: Option<f64>,
     /// Wheel separation, metres (effort metric only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.05, maximum = 4.0)]
     pub wheel_track: Option<f64>,
     /// Speed limit, m/s (0 < v ≤ 5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 5.0)]
     pub max_speed: Option<f64>,
     /// Turn-rate limit, rad/s (0 < ω ≤ 20).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
     pub max_turn_rate: Option<f64>,
     /// Linear acceleration limit, m/s².
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 50.0)]
     pub max_acceleration: Option<f64>,
     /// Linear deceleration limit, m/s².
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 50.0)]
     pub max_deceleration: Option<f64>,
     /// Angular acceleration limit, rad/s².
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 200.0)]
     pub max_angular_acceleration: Option<f64>,
     /// Control period, seconds (0.01–1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.01, maximum = 1.0)]
     pub control_period: Option<f64>,
     /// The eight sonar mounts, S0 (left) to S7 (right).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(min_items = 8, max_items = 8)]
     pub sonars: Option<Vec<SonarMount>>,
     /// Hardware minimum range, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub min_range: Option<f64>,
     /// Hardware maximum range, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.1, maximum = 20.0)]
     pub max_range: Option<f64>,
     /// Rays per sonar beam (1 = a single ray; the reading is the minimum).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1, maximum = 32)]
     pub beam_rays: Option<u32>,
     /// Full beam width, radians (ignored for a single ray).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.5707963267948966)]
     pub beam_width: Option<f64>,
     /// Standard deviation of Gaussian range noise, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 0.1)]
     pub noise_sigma: Option<f64>,
     /// Fire one transducer per `firing_interval` instead of all each cycle.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub round_robin: Option<bool>,
     /// Time between two transducer firings in round-robin mode, seconds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.001, maximum = 1.0)]
     pub firing_interval: Option<f64>,
 }
 

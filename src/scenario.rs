@@ -19,10 +19,13 @@ pub const MAX_NAME_LEN: usize = 200;
 #[serde(deny_unknown_fields)]
 pub struct StartSpec {
     /// x, metres.
+    #[schema(minimum = -10_000.0, maximum = 10_000.0)]
     pub x: f64,
     /// y, metres.
+    #[schema(minimum = -10_000.0, maximum = 10_000.0)]
     pub y: f64,
-    /// Heading, radians, counter-clockwise from +x.
+    /// Heading, radians, counter-clockwise from +x (within ±1000).
+    #[schema(minimum = -1000.0, maximum = 1000.0)]
     pub theta: f64,
 }
 
@@ -31,8 +34,10 @@ pub struct StartSpec {
 #[serde(deny_unknown_fields)]
 pub struct GoalSpec {
     /// x, metres.
+    #[schema(minimum = -10_000.0, maximum = 10_000.0)]
     pub x: f64,
     /// y, metres.
+    #[schema(minimum = -10_000.0, maximum = 10_000.0)]
     pub y: f64,
 }
 
@@ -40,8 +45,9 @@ pub struct GoalSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioSpec {
-    /// A label for lists and pictures.
+    /// A label for lists and pictures, at most 200 characters.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(max_length = 200)]
     pub name: Option<String>,
     /// The obstacles.
     pub world: WorldSpec,
@@ -49,8 +55,9 @@ pub struct ScenarioSpec {
     pub start: StartSpec,
     /// Goal position.
     pub goal: GoalSpec,
-    /// Success radius around the goal, metres (default 0.25).
+    /// Success radius around the goal, metres, 0.01–10 (default 0.25).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.01, maximum = 10.0)]
     pub goal_tolerance: Option<f64>,
     /// Overrides of the P3-DX defaults.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -57,6 +57,7 @@ pub struct ComparisonControllerRequest {
     pub params: Option<Value>,
     /// A stored controller's id, or a kind for its defaults (instead of `kind`).
     #[serde(default)]
+    #[schema(min_length = 1, max_length = 200)]
     pub controller_id: Option<String>,
 }
 
@@ -66,16 +67,20 @@ pub struct ComparisonControllerRequest {
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ComparisonRequest {
-    /// Stored scenario ids or built-in names, e.g. `["u", "snail"]`.
+    /// Stored scenario ids or built-in names, e.g. `["u", "snail"]` (1 to 32).
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 32)]
     pub scenario_ids: Option<Vec<String>>,
-    /// Inline scenario objects.
+    /// Inline scenario objects (1 to 32).
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 32)]
     pub scenarios: Option<Vec<ScenarioSpec>>,
     /// The controllers, 1 to 16.
+    #[schema(min_items = 1, max_items = 16)]
     pub controllers: Vec<ComparisonControllerRequest>,
     /// Noise seeds, 1 to 16 (default `[1, 2, 3]`); one run per seed per cell.
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 16)]
     pub seeds: Option<Vec<u64>>,
     /// Step limit of each run, 1 to 1 000 000 (default 30 000).
     #[serde(default)]

@@ -3,7 +3,7 @@
 //! `controller_id`.
 
 use axum::extract::{Path, State};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
@@ -25,11 +25,32 @@ pub struct Controller {
     /// Complete parameters.
     #[schema(value_type = Object)]
     pub params: Value,
-    /// `"builtin"`, or `{"tuning_job": "<id>"}` for a tuned controller.
-    #[schema(value_type = Object)]
-    pub source: Value,
+    /// Where it came from.
+    pub source: ControllerSource,
     /// When it was stored (`null` for built-ins).
     pub created_at: Option<String>,
+}
+
+/// Where a controller came from: `"builtin"` (a kind's defaults, part of the
+/// server) or `{"tuning_job": "<id>"}` (made by that completed tuning job).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub enum ControllerSource {
+    /// Part of the server.
+    Builtin(Builtin),
+    /// Made by a tuning job.
+    Tuned {
+        /// The tuning job's id.
+        tuning_job: String,
+    },
+}
+
+/// The string `"builtin"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Builtin {
+    /// A built-in controller.
+    Builtin,
 }
 
 pub(super) fn router() -> OpenApiRouter<AppState> {
@@ -47,19 +68,21 @@ fn builtin(kind: ControllerKind) -> Controller {
         id: kind.as_str().to_owned(),
         kind: kind.as_str().to_owned(),
         params: defaults,
-        source: Value::String("builtin".to_owned()),
+        source: ControllerSource::Builtin(Builtin::Builtin),
         created_at: None,
     }
 }
 
-fn from_record(r: ControllerRecord) -> Controller {
-    Controller {
+fn from_record(r: ControllerRecord) -> Result<Controller, ApiError> {
+    let source = serde_json::from_value(r.source)
+        .map_err(|e| ApiError::internal(format!("controller {} source: {e}", r.id)))?;
+    Ok(Controller {
         id: r.id,
         kind: r.kind,
         params: r.params,
-        source: r.source,
+        source,
         created_at: Some(r.created_at),
-    }
+    })
 }
 
 /// The controller with this id, built and validated for an episode.
@@ -70,7 +93,7 @@ pub(super) async fn resolve(
     let controller = match ControllerKind::from_name(id) {
         Some(kind) => builtin(kind),
         None => match store.get_controller(id).await? {
-            Some(r) => from_record(r),
+            Some(r) => from_record(r)?,
             None => return Ok(None),
         },
     };
@@ -107,7 +130,11 @@ async fn list_controllers(
     let page = merged_page(builtins, &list, |req| async move {
         let page = store.list_controllers(&req).await?;
         Ok(crate::store::Page {
-            items: page.items.into_iter().map(from_record).collect(),
+            items: page
+                .items
+                .into_iter()
+                .map(from_record)
+                .collect::<Result<_, _>>()?,
             next_cursor: page.next_cursor,
         })
     })
@@ -130,7 +157,12 @@ async fn get_controller(
 ) -> Result<Json<Controller>, ApiError> {
     let found = match ControllerKind::from_name(&id) {
         Some(kind) => Some(builtin(kind)),
-        None => state.store.get_controller(&id).await?.map(from_record),
+        None => state
+            .store
+            .get_controller(&id)
+            .await?
+            .map(from_record)
+            .transpose()?,
     };
     found
         .map(Json)

@@ -46,16 +46,19 @@ pub(super) fn base() -> utoipa::openapi::OpenApi {
     doc
 }
 
-/// The OpenAPI document of every route.
-pub fn openapi() -> utoipa::openapi::OpenApi {
-    super::api_routes().into_openapi()
+/// The OpenAPI document of every route: derived from the handlers, then
+/// refined with what derive cannot say ([`super::refine`]).
+pub fn openapi() -> serde_json::Value {
+    let mut doc = serde_json::to_value(super::api_routes().into_openapi())
+        .expect("an OpenAPI document serialises to JSON");
+    super::refine::refine(&mut doc);
+    doc
 }
 
 /// The OpenAPI document as served and committed: pretty JSON and a newline.
 pub fn openapi_json() -> String {
-    let mut text = openapi()
-        .to_pretty_json()
-        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    let mut text =
+        serde_json::to_string_pretty(&openapi()).expect("a JSON value serialises to JSON text");
     text.push('\n');
     text
 }

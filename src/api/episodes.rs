@@ -34,12 +34,14 @@ pub struct EpisodeRequest {
     pub scenario: Option<ScenarioSpec>,
     /// A stored scenario's id or a built-in's name (e.g. `u`).
     #[serde(default)]
+    #[schema(min_length = 1, max_length = 200)]
     pub scenario_id: Option<String>,
     /// An inline controller: a kind and optional parameter overrides.
     #[serde(default)]
     pub controller: Option<ControllerSpec>,
     /// A stored controller's id, or a kind for its defaults.
     #[serde(default)]
+    #[schema(min_length = 1, max_length = 200)]
     pub controller_id: Option<String>,
     /// Seed of the sensor noise (default 0). The same scenario, controller
     /// and seed give the same trajectory, byte for byte.

@@ -63,11 +63,14 @@ impl From<ImportFormat> for Format {
 #[serde(deny_unknown_fields)]
 pub struct ImportStart {
     /// x, metres.
+    #[schema(minimum = -10_000.0, maximum = 10_000.0)]
     pub x: f64,
     /// y, metres.
+    #[schema(minimum = -10_000.0, maximum = 10_000.0)]
     pub y: f64,
     /// Heading, radians (default: facing the goal).
     #[serde(default)]
+    #[schema(minimum = -1000.0, maximum = 1000.0)]
     pub theta: Option<f64>,
 }
 
@@ -79,7 +82,8 @@ pub struct ImportRequest {
     /// The map's format; detected from `content` when omitted.
     #[serde(default)]
     pub format: Option<ImportFormat>,
-    /// The map file's text (for ROS the YAML, for BARN the JSON).
+    /// The map file's text (for ROS the YAML, for BARN the JSON); not empty.
+    #[schema(min_length = 1)]
     pub content: String,
     /// ROS only: the PGM image (P5 or P2), base64 (standard alphabet, padded).
     #[serde(default)]
@@ -94,8 +98,9 @@ pub struct ImportRequest {
     /// `.scen`'s map column (default `imported`).
     #[serde(default)]
     pub name: Option<String>,
-    /// Moving AI only: metres per cell (default 1).
+    /// Moving AI only: metres per cell, 0.005–10 (default 1).
     #[serde(default)]
+    #[schema(minimum = 0.005, maximum = 10.0)]
     pub cell: Option<f64>,
     /// Start of the single problem (with `goal`), metres.
     #[serde(default)]

@@ -34,6 +34,7 @@ mod health;
 mod import;
 mod job_views;
 mod pagination;
+mod refine;
 mod scenarios;
 mod trajectory;
 mod tuning;

@@ -35,11 +35,13 @@ use crate::validation::ValidationErrors;
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TuningRequest {
-    /// Stored scenario ids or built-in names, e.g. `["u", "snail"]`.
+    /// Stored scenario ids or built-in names, e.g. `["u", "snail"]` (1 to 32).
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 32)]
     pub scenario_ids: Option<Vec<String>>,
-    /// Inline scenario objects.
+    /// Inline scenario objects (1 to 32).
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 32)]
     pub scenarios: Option<Vec<ScenarioSpec>>,
     /// Individuals per generation, 4 to 512 (default 24).
     #[serde(default)]
@@ -54,21 +56,27 @@ pub struct TuningRequest {
     pub seed: Option<u64>,
     /// Tournament size, 1 to `population` (default 3).
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 512)]
     pub tournament_size: Option<usize>,
     /// Crossover probability, 0 to 1 (default 0.9).
     #[serde(default)]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub crossover_rate: Option<f64>,
     /// Per-gene mutation probability, 0 to 1 (default 0.1).
     #[serde(default)]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub mutation_rate: Option<f64>,
     /// Mutation standard deviation as a fraction of each gene's range, (0, 1] (default 0.1).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
     pub mutation_sigma: Option<f64>,
     /// Elites kept per generation, 0 to `population − 1` (default 2).
     #[serde(default)]
+    #[schema(minimum = 0, maximum = 511)]
     pub elitism: Option<usize>,
     /// BLX-α spread, 0 to 1 (default 0.5).
     #[serde(default)]
+    #[schema(minimum = 0.0, maximum = 1.0)]
     pub blx_alpha: Option<f64>,
     /// Step limit of each training episode, 1 to 100 000 (default 15 000).
     #[serde(default)]
@@ -76,6 +84,7 @@ pub struct TuningRequest {
     pub max_steps: Option<u64>,
     /// Noise seeds each genome is evaluated with per scenario, 1 to 8 of them (default [1, 2]).
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 8)]
     pub episode_seeds: Option<Vec<u64>>,
 }
 

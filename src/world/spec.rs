@@ -4,6 +4,13 @@
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
+use utoipa::openapi::schema::{ArrayBuilder, KnownFormat, ObjectBuilder, SchemaFormat, Type};
+use utoipa::openapi::{RefOr, Schema};
+
+use super::limits::{
+    MAX_COORDINATE, MAX_GRID_CELL, MAX_GRID_SIDE, MAX_OBSTACLES, MAX_POLYGON_POINTS, MAX_RADIUS,
+    MIN_GRID_CELL,
+};
 
 /// Obstacles and an optional occupancy grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -11,6 +18,7 @@ use utoipa::ToSchema;
 pub struct WorldSpec {
     /// Polygons, segments and circles.
     #[serde(default)]
+    #[schema(max_items = 10_000)]
     pub obstacles: Vec<ObstacleSpec>,
     /// An occupancy grid, merged into rectangles when the world is built.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -24,20 +32,25 @@ pub enum ObstacleSpec {
     /// A simple polygon (no self-intersection), at least 3 vertices, either winding.
     Polygon {
         /// Vertices `[x, y]`, metres; the last connects back to the first.
+        #[schema(value_type = Vec<Xy>, min_items = 3, max_items = 1000)]
         points: Vec<[f64; 2]>,
     },
     /// A thin wall.
     Segment {
         /// One end `[x, y]`.
+        #[schema(value_type = Xy)]
         from: [f64; 2],
         /// The other end `[x, y]`.
+        #[schema(value_type = Xy)]
         to: [f64; 2],
     },
     /// A disc.
     Circle {
         /// Centre `[x, y]`.
+        #[schema(value_type = Xy)]
         center: [f64; 2],
         /// Radius, metres, > 0.
+        #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
         radius: f64,
     },
 }
@@ -46,10 +59,64 @@ pub enum ObstacleSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GridSpec {
-    /// Cell side, metres.
+    /// Cell side, metres (0.005–10).
+    #[schema(minimum = 0.005, maximum = 10.0)]
     pub cell: f64,
     /// World position of the grid's lower-left corner (as in ROS map_server).
+    #[schema(value_type = Xy)]
     pub origin: [f64; 2],
-    /// Rows of equal length, top row first.
+    /// Rows of equal length (1 to 4096 cells of `#` or `.`), top row first;
+    /// at most 4096 rows and 4 194 304 cells in all.
+    #[schema(value_type = Vec<GridRow>, min_items = 1, max_items = 4096)]
     pub rows: Vec<String>,
 }
+
+/// A point `[x, y]`, metres, each coordinate within ±10 000 m: the OpenAPI
+/// schema of the `[f64; 2]` fields (serde reads them as fixed-size arrays).
+pub struct Xy;
+
+impl utoipa::PartialSchema for Xy {
+    fn schema() -> RefOr<Schema> {
+        let coordinate = ObjectBuilder::new()
+            .schema_type(Type::Number)
+            .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)))
+            .minimum(Some(-MAX_COORDINATE))
+            .maximum(Some(MAX_COORDINATE));
+        ArrayBuilder::new()
+            .items(coordinate)
+            .min_items(Some(2))
+            .max_items(Some(2))
+            .description(Some("A point `[x, y]`, metres."))
+            .into()
+    }
+}
+
+impl ToSchema for Xy {}
+
+/// One row of an occupancy grid: the OpenAPI schema of `GridSpec::rows` items.
+pub struct GridRow;
+
+impl utoipa::PartialSchema for GridRow {
+    fn schema() -> RefOr<Schema> {
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .min_length(Some(1))
+            .max_length(Some(MAX_GRID_SIDE))
+            .pattern(Some("^[#.]+$"))
+            .description(Some("Cells left to right: `#` occupied, `.` free."))
+            .into()
+    }
+}
+
+impl ToSchema for GridRow {}
+
+// The literal bounds in the `#[schema]` attributes above must be the limits
+// the validator enforces; these fail to compile if one changes alone.
+const _: () = {
+    assert!(MAX_OBSTACLES == 10_000);
+    assert!(MAX_POLYGON_POINTS == 1_000);
+    assert!(MAX_RADIUS == 1_000.0);
+    assert!(MIN_GRID_CELL == 0.005);
+    assert!(MAX_GRID_CELL == 10.0);
+    assert!(MAX_GRID_SIDE == 4_096);
+};
