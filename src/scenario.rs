@@ -44,6 +44,15 @@ pub struct GoalSpec {
 /// A scenario as users write it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "name": "a small U",
+    "world": {"obstacles": [
+        {"type": "segment", "from": [-1, 1], "to": [-1, 3]},
+        {"type": "segment", "from": [-1, 3], "to": [1, 3]},
+        {"type": "segment", "from": [1, 3], "to": [1, 1]}]},
+    "start": {"x": 0, "y": 0, "theta": 1.57},
+    "goal": {"x": 0, "y": 5}
+}))]
 pub struct ScenarioSpec {
     /// A label for lists and pictures, at most 200 characters.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -8,6 +8,9 @@
 
 use std::fmt;
 
+mod strict;
+pub use strict::Strict;
+
 /// One thing wrong with the input.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct FieldError {
@@ -137,19 +140,26 @@ impl Validator {
     }
 }
 
-/// Deserialises a JSON value into `T`, turning serde's error into a
-/// [`ValidationErrors`] whose pointer is the path of the bad field
-/// (so `{"goal": {"xx": 1}}` points at `/goal`, naming the unknown field).
+/// Deserialises a JSON value into `T` with the JSON Schema's reading of it
+/// ([`Strict`]: structs are objects, `5.0` is an integer), turning serde's
+/// error into a [`ValidationErrors`] whose pointer is the path of the bad
+/// field (so `{"goal": {"xx": 1}}` points at `/goal`, naming the unknown field).
 pub fn from_json_value<T: serde::de::DeserializeOwned>(
     value: serde_json::Value,
 ) -> Result<T, ValidationErrors> {
-    serde_path_to_error::deserialize(value).map_err(path_error)
+    serde_path_to_error::deserialize(Strict(value)).map_err(path_error)
 }
 
-/// Like [`from_json_value`], from JSON text.
+/// Like [`from_json_value`], from JSON text (malformed JSON points at `""`).
 pub fn from_json_str<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ValidationErrors> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(path_error)
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| {
+        let mut message = e.to_string();
+        if let Some(i) = message.find(" at line ") {
+            message.truncate(i);
+        }
+        ValidationErrors::one("", message)
+    })?;
+    from_json_value(value)
 }
 
 fn path_error(e: serde_path_to_error::Error<serde_json::Error>) -> ValidationErrors {

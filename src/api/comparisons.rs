@@ -66,6 +66,11 @@ pub struct ComparisonControllerRequest {
 /// default `[1, 2, 3]`); scenarios × controllers × seeds ≤ 2000 runs.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "scenario_ids": ["u"],
+    "controllers": [{"kind": "genetic_fuzzy"}, {"kind": "bug2"}],
+    "seeds": [1]
+}))]
 pub struct ComparisonRequest {
     /// Stored scenario ids or built-in names, e.g. `["u", "snail"]` (1 to 32).
     #[serde(default)]

@@ -28,6 +28,7 @@ use crate::validation::{FieldError, ValidationErrors};
 /// its default parameters).
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"scenario_id": "snail", "seed": 1}))]
 pub struct EpisodeRequest {
     /// An inline scenario object.
     #[serde(default)]

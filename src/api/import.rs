@@ -78,6 +78,11 @@ pub struct ImportStart {
 /// and `goal`, or (BARN) the problem the file brings.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "content": "6 4 0.5\n######\n#....#\n#.##.#\n######\n",
+    "start": {"x": 0.75, "y": 0.75},
+    "goal": {"x": 2.25, "y": 1.25}
+}))]
 pub struct ImportRequest {
     /// The map's format; detected from `content` when omitted.
     #[serde(default)]

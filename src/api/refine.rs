@@ -35,8 +35,11 @@ use serde_json::{Map, Value, json};
 /// server caught by the snapshot test, never a request-time failure (the
 /// document is built once at startup).
 pub fn refine(doc: &mut Value) {
+    integer_formats(doc);
     close_variants(doc, "ObstacleSpec");
     merge_flattened(doc);
+    page_items_by_ref(doc);
+    open_objects(doc);
     either_or(doc);
     event_streams(doc);
     links(doc);
@@ -53,6 +56,34 @@ fn schema<'a>(doc: &'a mut Value, name: &str) -> &'a mut Map<String, Value> {
         .get_mut(name)
         .and_then(Value::as_object_mut)
         .unwrap_or_else(|| panic!("the document has no schema {name}"))
+}
+
+// ---------------------------------------------------------------- integers
+
+/// utoipa spells unsigned formats `u-int32`; OpenAPI's registry and every
+/// generator spell them `uint32`. Each also gets its type's largest value, so
+/// the schema states the whole range the server reads (JSON has no limit).
+fn integer_formats(doc: &mut Value) {
+    walk_mut(doc, &mut |node| {
+        let Some(Value::String(format)) = node.get("format") else {
+            return;
+        };
+        let Some(bits) = format.strip_prefix("u-int") else {
+            return;
+        };
+        let max: u64 = match bits {
+            "8" => u8::MAX.into(),
+            "16" => u16::MAX.into(),
+            "32" => u32::MAX.into(),
+            "64" => u64::MAX,
+            other => panic!("unknown unsigned format u-int{other}"),
+        };
+        let fixed = format!("uint{bits}");
+        node["format"] = json!(fixed);
+        if node.get("maximum").is_none() {
+            node["maximum"] = json!(max);
+        }
+    });
 }
 
 // ---------------------------------------------------------------- variants
@@ -124,6 +155,59 @@ fn walk_mut(value: &mut Value, f: &mut impl FnMut(&mut Value)) {
         Value::Array(items) => items.iter_mut().for_each(|v| walk_mut(v, f)),
         _ => {}
     }
+}
+
+// ---------------------------------------------------------------- pages
+
+/// `Page<T>` is generic, so utoipa inlines `T` in every `Page_T`; a generated
+/// client then has two classes for one resource. Items refer to `T` instead.
+fn page_items_by_ref(doc: &mut Value) {
+    let names: Vec<String> = schemas(doc)
+        .keys()
+        .filter_map(|k| k.strip_prefix("Page_").map(str::to_owned))
+        .collect();
+    assert!(!names.is_empty(), "no Page_ schemas");
+    for name in names {
+        assert!(
+            schemas(doc).contains_key(&name),
+            "Page_{name} without {name}"
+        );
+        let page = schema(doc, &format!("Page_{name}"));
+        let items = page
+            .get_mut("properties")
+            .and_then(|p| p.get_mut("items"))
+            .unwrap_or_else(|| panic!("Page_{name} has no items"));
+        items["items"] = schema_ref(&name);
+    }
+}
+
+// ---------------------------------------------------------------- open objects
+
+/// A free-form object (`serde_json::Value` fields: controller parameters,
+/// GA settings, results) is `{"type": "object"}` with nothing else, which
+/// some generators (openapi-typescript) read as "no properties allowed".
+/// Say that any property is allowed.
+fn open_objects(doc: &mut Value) {
+    walk_mut(doc, &mut |node| {
+        let is_object = match node.get("type") {
+            Some(Value::String(t)) => t == "object",
+            Some(Value::Array(ts)) => ts.iter().any(|t| t == "object"),
+            _ => false,
+        };
+        let shaped = [
+            "properties",
+            "additionalProperties",
+            "oneOf",
+            "allOf",
+            "anyOf",
+            "$ref",
+        ]
+        .iter()
+        .any(|k| node.get(*k).is_some());
+        if is_object && !shaped {
+            node["additionalProperties"] = Value::Bool(true);
+        }
+    });
 }
 
 // ---------------------------------------------------------------- either/or

@@ -34,6 +34,7 @@ use crate::validation::ValidationErrors;
 /// `scenarios` (1 to 32), and the GA settings.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"scenario_ids": ["u"], "population": 4, "generations": 2, "seed": 1}))]
 pub struct TuningRequest {
     /// Stored scenario ids or built-in names, e.g. `["u", "snail"]` (1 to 32).
     #[serde(default)]

@@ -6,6 +6,7 @@ mod helpers;
 
 mod comparisons;
 mod concurrency;
+mod contract;
 mod controllers;
 mod episodes;
 mod errors;
