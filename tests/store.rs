@@ -127,11 +127,9 @@ async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps()
         let got = store.list_scenarios(&page).await.unwrap();
         assert!(got.items.len() <= 5);
         seen.extend(got.items);
-        // A scenario added mid-way belongs to the first page, not to later ones.
+        // A scenario added mid-way belongs to the first page, not to later
+        // ones, also in the same millisecond (ids are time-ordered).
         if seen.len() == 5 {
-            // Keys are (created_at in ms, random id): let the clock move on, or a
-            // late row in the same millisecond may sort below the cursor.
-            tokio::time::sleep(std::time::Duration::from_millis(3)).await;
             store
                 .insert_scenario(None, &json!({ "late": true }))
                 .await
@@ -145,6 +143,163 @@ async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps()
     let mut expected = inserted.clone();
     expected.sort_by(|a, b| (&b.created_at, &b.id).cmp(&(&a.created_at, &a.id)));
     assert_eq!(seen, expected, "every scenario once, newest first");
+    inserted.reverse();
+    assert_eq!(
+        seen, inserted,
+        "newest first is the reverse insertion order"
+    );
+}
+
+/// Every stored scenario, newest first, read in pages of `limit`.
+async fn all_scenarios(store: &Store, limit: u32) -> Vec<culdesac::store::ScenarioRecord> {
+    let mut seen = Vec::new();
+    let mut page = PageRequest::first(limit);
+    loop {
+        let got = store.list_scenarios(&page).await.unwrap();
+        seen.extend(got.items);
+        match got.next_cursor {
+            Some(cursor) => page = PageRequest::after(limit, cursor),
+            None => return seen,
+        }
+    }
+}
+
+#[tokio::test]
+async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added() {
+    let (_dir, store) = fresh().await;
+    // 300 rows of one batch share one created_at: a tie of 300 in one
+    // millisecond, ordered by their ids alone.
+    let batch: Vec<(Option<String>, serde_json::Value)> =
+        (0..300).map(|i| (None, json!({ "batch": i }))).collect();
+    let mut tied = store.insert_scenarios(&batch).await.unwrap();
+    assert!(tied.iter().all(|r| r.created_at == tied[0].created_at));
+
+    // Writers that keep adding single rows and small batches (so many of
+    // them land in the same millisecond as each other and as the rows being
+    // paged) until the reader is done.
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut writers = Vec::new();
+    for w in 0..4 {
+        let (store, done) = (store.clone(), done.clone());
+        writers.push(tokio::spawn(async move {
+            let mut n = 0_u64;
+            while !done.load(std::sync::atomic::Ordering::SeqCst) || n < 20 {
+                if n % 5 == 4 {
+                    let rows = vec![(None, json!({ "w": w, "n": n })); 3];
+                    store.insert_scenarios(&rows).await.unwrap();
+                } else {
+                    store
+                        .insert_scenario(None, &json!({ "w": w, "n": n }))
+                        .await
+                        .unwrap();
+                }
+                n += 1;
+                tokio::task::yield_now().await;
+            }
+        }));
+    }
+    // Let the writers get going, then page from the head while they write.
+    let head = tied.last().unwrap().id.clone();
+    while store
+        .list_scenarios(&PageRequest::first(20))
+        .await
+        .unwrap()
+        .items[0]
+        .id
+        == head
+    {
+        tokio::task::yield_now().await;
+    }
+    // Several more, so the first pages hold rows of the writers' milliseconds.
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    let seen = all_scenarios(&store, 7).await;
+    done.store(true, std::sync::atomic::Ordering::SeqCst);
+    for writer in writers {
+        writer.await.unwrap();
+    }
+
+    let ids: HashSet<&str> = seen.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(ids.len(), seen.len(), "no row twice");
+    // What the reader saw is exactly the list as it stood when it read the
+    // first page: every row from there on, none skipped, none from later.
+    let everything = all_scenarios(&store, 100).await;
+    let start = everything
+        .iter()
+        .position(|r| r.id == seen[0].id)
+        .expect("the first row seen is stored");
+    assert_eq!(
+        everything[start..]
+            .iter()
+            .map(|r| &r.id)
+            .collect::<Vec<_>>(),
+        seen.iter().map(|r| &r.id).collect::<Vec<_>>(),
+        "the pages are the list from their first row on, without gaps"
+    );
+    assert!(start > 0, "rows were added while the reader paged");
+    // The tied batch comes last, in reverse insertion order.
+    tied.reverse();
+    assert_eq!(&seen[seen.len() - tied.len()..], tied.as_slice());
+    let same_ms = everything
+        .windows(2)
+        .filter(|w| w[0].created_at == w[1].created_at)
+        .count();
+    eprintln!(
+        "{} rows, {} pairs of neighbours in one millisecond",
+        everything.len(),
+        same_ms
+    );
+}
+
+#[tokio::test]
+async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones() {
+    let (dir, store) = fresh().await;
+    let pool = raw(&dir).await;
+    // Old rows: random ids, several in one millisecond, all before today.
+    let mut old = Vec::new();
+    for (i, at) in [
+        "2026-01-01T00:00:00.000Z",
+        "2026-01-01T00:00:00.000Z",
+        "2026-01-01T00:00:00.000Z",
+        "2026-01-01T00:00:00.001Z",
+        "2026-01-02T00:00:00.000Z",
+        "2026-01-02T00:00:00.000Z",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let id = uuid::Uuid::new_v4().to_string();
+        sqlx::query(
+            "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, NULL, $2, $3)",
+        )
+        .bind(&id)
+        .bind(json!({ "old": i }).to_string())
+        .bind(at)
+        .execute(&pool)
+        .await
+        .unwrap();
+        old.push((at.to_owned(), id));
+    }
+    let mut new = Vec::new();
+    for i in 0..5 {
+        let r = store
+            .insert_scenario(None, &json!({ "new": i }))
+            .await
+            .unwrap();
+        assert_eq!(&r.id[14..15], "7", "{}", r.id);
+        new.push((r.created_at, r.id));
+    }
+    let seen: Vec<(String, String)> = all_scenarios(&store, 2)
+        .await
+        .into_iter()
+        .map(|r| (r.created_at, r.id))
+        .collect();
+    new.reverse();
+    old.sort_by(|a, b| b.cmp(a));
+    assert_eq!(
+        seen,
+        [new, old].concat(),
+        "new rows first, then the old ones by (created_at, id)"
+    );
 }
 
 #[tokio::test]

@@ -37,7 +37,7 @@ impl Store {
         if u64::try_from(active).unwrap_or(0) >= capacity {
             return Ok(None);
         }
-        let now = clock::now();
+        let (id, now) = clock::new_row();
         let row = sqlx::query(concat!(
             "INSERT INTO jobs (id, kind, status, payload, priority, max_attempts,
                                created_at, updated_at)
@@ -45,7 +45,7 @@ impl Store {
              RETURNING ",
             job_columns!()
         ))
-        .bind(uuid::Uuid::new_v4().to_string())
+        .bind(id)
         .bind(kind.as_str())
         .bind(clock::json_text(payload))
         .bind(now)

@@ -5,6 +5,7 @@
 //! that comparing the text compares the instants (lease expiry is such a
 //! comparison).
 
+use std::sync::Mutex;
 use std::time::Duration;
 
 use serde_json::Value;
@@ -30,6 +31,26 @@ pub(crate) fn format(at: OffsetDateTime) -> String {
 /// The current time, formatted.
 pub(crate) fn now() -> String {
     format(OffsetDateTime::now_utc())
+}
+
+/// The UUIDv7 clock of this process: it never goes back (a clock stepped
+/// backwards reuses the latest instant seen) and counts within a millisecond.
+static ID_CLOCK: Mutex<uuid::ContextV7> = Mutex::new(uuid::ContextV7::new());
+
+/// A new row's id (a UUIDv7 string) and creation time, from one reading of
+/// [`ID_CLOCK`]: each call's `(created_at, id)` sorts after the previous
+/// call's, also within one millisecond, so generating both under the write
+/// lock makes newest-first order the commit order.
+pub(crate) fn new_row() -> (String, String) {
+    let at = uuid::Timestamp::now(&ID_CLOCK);
+    let (secs, nanos) = at.to_unix();
+    let created_at = i64::try_from(secs)
+        .ok()
+        .and_then(|s| OffsetDateTime::from_unix_timestamp(s).ok())
+        .map_or_else(OffsetDateTime::now_utc, |t| {
+            t + time::Duration::nanoseconds(i64::from(nanos))
+        });
+    (uuid::Uuid::new_v7(at).to_string(), format(created_at))
 }
 
 /// Leases longer than this are treated as this long (so the expiry stays a

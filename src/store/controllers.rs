@@ -26,7 +26,7 @@ pub struct NewController {
 /// A stored controller.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerRecord {
-    /// Generated id (UUID v4).
+    /// Generated id (UUIDv7; UUIDv4 in rows stored by earlier versions).
     pub id: String,
     /// The controller family.
     pub kind: String,
@@ -42,16 +42,19 @@ pub(crate) const INSERT: &str =
     "INSERT INTO controllers (id, kind, params, source, created_at) VALUES ($1, $2, $3, $4, $5)
      RETURNING id, kind, params, source, created_at";
 
-/// Binds a [`NewController`] to [`INSERT`].
+/// Binds a [`NewController`] to [`INSERT`] under a new id and creation time
+/// (build it once the transaction holds the write lock; see
+/// [`clock::new_row`]).
 pub(crate) fn insert_query<'a>(
     controller: &'a NewController,
 ) -> sqlx::query::Query<'a, sqlx::Sqlite, sqlx::sqlite::SqliteArguments> {
+    let (id, created_at) = clock::new_row();
     sqlx::query(INSERT)
-        .bind(uuid::Uuid::new_v4().to_string())
+        .bind(id)
         .bind(controller.kind.as_str())
         .bind(clock::json_text(&controller.params))
         .bind(clock::json_text(&controller.source))
-        .bind(clock::now())
+        .bind(created_at)
 }
 
 pub(crate) fn from_row(row: &SqliteRow) -> Result<ControllerRecord, StoreError> {
@@ -72,8 +75,11 @@ impl Store {
         &self,
         controller: &NewController,
     ) -> Result<ControllerRecord, StoreError> {
-        let row = insert_query(controller).fetch_one(&self.pool).await?;
-        from_row(&row)
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = insert_query(controller).fetch_one(&mut *tx).await?;
+        let record = from_row(&row)?;
+        tx.commit().await?;
+        Ok(record)
     }
 
     /// The controller with this id, if stored.

@@ -150,7 +150,7 @@ pub struct Enqueued {
 /// A job as stored (the lease token is never part of it).
 #[derive(Clone, Debug, PartialEq)]
 pub struct JobRecord {
-    /// Generated id (UUID v4).
+    /// Generated id (UUIDv7; UUIDv4 in rows stored by earlier versions).
     pub id: String,
     /// What the job does.
     pub kind: JobKind,
@@ -261,7 +261,7 @@ impl Store {
                 });
             }
         }
-        let now = clock::now();
+        let (id, now) = clock::new_row();
         let row = sqlx::query(concat!(
             "INSERT INTO jobs (id, kind, status, payload, priority, max_attempts, idempotency_key,
                                created_at, updated_at)
@@ -270,7 +270,7 @@ impl Store {
             job_columns!(),
             ""
         ))
-        .bind(uuid::Uuid::new_v4().to_string())
+        .bind(id)
         .bind(kind.as_str())
         .bind(clock::json_text(payload))
         .bind(opts.priority)

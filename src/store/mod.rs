@@ -34,7 +34,16 @@
 //!
 //! # Conventions
 //!
-//! * Ids are UUID v4 strings generated here.
+//! * Ids are UUIDv7 strings generated here, with the row's `created_at`, from
+//!   one reading of a per-process clock that never goes back and counts within
+//!   a millisecond; both are taken inside the inserting transaction, after
+//!   `BEGIN IMMEDIATE` has the write lock. So within a process, a row
+//!   committed later sorts strictly after every earlier one by
+//!   `(created_at, id)`, also in the same millisecond: newest first is commit
+//!   order, and a list being paged only grows at its head. Rows stored by
+//!   earlier versions keep their UUIDv4 ids; the order of `(created_at, id)`
+//!   pages them as before (within one of their milliseconds, by the random
+//!   id). Lease tokens stay UUIDv4: random, and not a sort key.
 //! * Timestamps are RFC 3339 UTC text with exactly three fractional digits
 //!   (`2026-12-13T19:10:00.123Z`), taken from the application clock, so text
 //!   order is time order and the same values work in PostgreSQL.

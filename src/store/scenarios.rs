@@ -14,7 +14,7 @@ use super::{Page, PageRequest, Store, StoreError, clock};
 /// A stored scenario.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScenarioRecord {
-    /// Generated id (UUID v4).
+    /// Generated id (UUIDv7; UUIDv4 in rows stored by earlier versions).
     pub id: String,
     /// Optional display name.
     pub name: Option<String>,
@@ -41,17 +41,21 @@ impl Store {
         name: Option<&str>,
         document: &Value,
     ) -> Result<ScenarioRecord, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (id, created_at) = clock::new_row();
         let row = sqlx::query(
             "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, $2, $3, $4)
              RETURNING id, name, document, created_at",
         )
-        .bind(uuid::Uuid::new_v4().to_string())
+        .bind(id)
         .bind(name)
         .bind(clock::json_text(document))
-        .bind(clock::now())
-        .fetch_one(&self.pool)
+        .bind(created_at)
+        .fetch_one(&mut *tx)
         .await?;
-        from_row(&row)
+        let record = from_row(&row)?;
+        tx.commit().await?;
+        Ok(record)
     }
 
     /// Stores several scenario documents in one transaction (all or none),
@@ -60,18 +64,21 @@ impl Store {
         &self,
         scenarios: &[(Option<String>, Value)],
     ) -> Result<Vec<ScenarioRecord>, StoreError> {
-        let now = clock::now();
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut now = None;
         let mut records = Vec::with_capacity(scenarios.len());
         for (name, document) in scenarios {
+            let (id, created_at) = clock::new_row();
+            // Later ids of the batch sort after earlier ones under the first time.
+            let now = now.get_or_insert(created_at);
             let row = sqlx::query(
                 "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, $2, $3, $4)
                  RETURNING id, name, document, created_at",
             )
-            .bind(uuid::Uuid::new_v4().to_string())
+            .bind(id)
             .bind(name.as_deref())
             .bind(clock::json_text(document))
-            .bind(&now)
+            .bind(&*now)
             .fetch_one(&mut *tx)
             .await?;
             records.push(from_row(&row)?);
