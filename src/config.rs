@@ -40,6 +40,11 @@ pub struct Limits {
     pub lease: Duration,
     /// The `Retry-After` of a 503 for a full queue, seconds.
     pub retry_after_secs: u64,
+    /// How long a request body may take to arrive once its handler starts
+    /// reading it; later is 408 with `Connection: close`. Keep it shorter
+    /// than the 60 s handler timeout ([`crate::api::REQUEST_TIMEOUT`]), which
+    /// answers 503 instead.
+    pub body_read_timeout: Duration,
 }
 
 /// Default capacity of the episode queue.
@@ -50,6 +55,8 @@ pub const DEFAULT_TUNING_QUEUE: u64 = 16;
 pub const DEFAULT_COMPARISON_QUEUE: u64 = 16;
 /// Default lease.
 pub const DEFAULT_LEASE: Duration = Duration::from_secs(15);
+/// Default body read timeout.
+pub const DEFAULT_BODY_READ_TIMEOUT: Duration = crate::api::DEFAULT_BODY_READ_TIMEOUT;
 
 impl Default for Limits {
     fn default() -> Self {
@@ -64,6 +71,7 @@ impl Default for Limits {
             comparison_queue: DEFAULT_COMPARISON_QUEUE,
             lease: DEFAULT_LEASE,
             retry_after_secs: 2,
+            body_read_timeout: DEFAULT_BODY_READ_TIMEOUT,
         }
     }
 }

@@ -9,11 +9,28 @@
 //!
 //! Error policy: 4xx answers say exactly what to change; 5xx answers say
 //! nothing about internals (the cause goes to the log, under the request id).
+//!
+//! Every problem names the request it answers: `instance` is the request path
+//! and `request_id` the `x-request-id` the answer carries (and the log line of
+//! the request). [`problem_context`], a middleware around the whole router,
+//! makes both known to [`ApiError::into_response`] and turns the few error
+//! answers that axum or a library produce without a problem body (a path
+//! segment that is not UTF-8, a file `/docs` does not have) into problems too.
+//!
+//! Request bodies are strict: besides the shape the handler wants, a body must
+//! be one JSON value whose objects never repeat a key (400 naming each repeated
+//! key's pointer; see `strict_json`), and it must arrive within the body read
+//! timeout (408, and the connection is closed).
+
+mod strict_json;
+
+use std::time::Duration;
 
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{FromRequest, Request};
 use axum::http::{HeaderValue, StatusCode, header};
+use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -40,6 +57,19 @@ pub struct Problem {
     /// Everything wrong with the request body or parameters, one entry each.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub errors: Vec<FieldProblem>,
+    /// The path of the request this problem answers (RFC 9457 `instance`, a
+    /// URI reference without the query), e.g. `/v1/episodes`. Sent in every
+    /// problem this server answers with.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false, examples("/v1/episodes"))]
+    pub instance: Option<String>,
+    /// The request's id: the `x-request-id` of the answer (the client's own,
+    /// when its request carried one), under which the server logged the
+    /// request. Sent in every problem this server answers with; quote it when
+    /// reporting one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(nullable = false, examples("1f0e6f2c-8a47-4c41-9a37-6f1f3b2d7c11"))]
+    pub request_id: Option<String>,
 }
 
 /// One thing wrong with the request.
@@ -64,6 +94,7 @@ pub struct ApiError {
     detail: String,
     errors: Vec<FieldProblem>,
     retry_after_secs: Option<u64>,
+    close_connection: bool,
 }
 
 impl ApiError {
@@ -74,6 +105,7 @@ impl ApiError {
             detail: detail.into(),
             errors: Vec::new(),
             retry_after_secs: None,
+            close_connection: false,
         }
     }
 
@@ -130,6 +162,48 @@ impl ApiError {
             "method-not-allowed",
             format!("{path} does not accept {method}; see /openapi.json for the routes"),
         )
+    }
+
+    /// 400: objects in the body repeat keys (`found` of them in all; the
+    /// first [`strict_json::MAX_REPORTED`] are listed with their pointers).
+    fn duplicate_keys(duplicates: Vec<strict_json::Duplicate>, found: usize) -> Self {
+        let sentence = |key: &str| {
+            format!("the key {key:?} appears twice in the same object; a key may appear only once")
+        };
+        let detail = match duplicates.as_slice() {
+            [one] if found == 1 => format!("{}: {}", one.pointer, sentence(&one.key)),
+            listed if listed.len() == found => {
+                format!("the body repeats {found} keys, listed in `errors`")
+            }
+            listed => format!(
+                "the body repeats {found} keys; the first {} are listed in `errors`",
+                listed.len()
+            ),
+        };
+        let mut e = Self::new(StatusCode::BAD_REQUEST, "duplicate-key", detail);
+        e.errors = duplicates
+            .into_iter()
+            .map(|d| FieldProblem {
+                detail: sentence(&d.key),
+                pointer: Some(d.pointer),
+                parameter: None,
+            })
+            .collect();
+        e
+    }
+
+    /// 408 with `Connection: close`: the body did not arrive within `limit`.
+    pub fn body_timeout(limit: Duration) -> Self {
+        let mut e = Self::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "request-timeout",
+            format!(
+                "the request body did not arrive within {}; send it at once, or in faster pieces",
+                seconds(limit)
+            ),
+        );
+        e.close_connection = true;
+        e
     }
 
     /// 409: the resource is not in a state that allows this (yet).
@@ -221,16 +295,129 @@ impl ApiError {
         self.status
     }
 
-    /// The problem document.
+    /// The problem document, naming the request being answered when there is
+    /// one (see [`problem_context`]).
     pub fn problem(&self) -> Problem {
+        let (instance, request_id) = REQUEST
+            .try_with(|r| (Some(r.instance.clone()), r.request_id.clone()))
+            .unwrap_or_default();
         Problem {
             problem_type: format!("urn:culdesac:problem:{}", self.slug),
             title: self.status.canonical_reason().unwrap_or("Error").to_owned(),
             status: self.status.as_u16(),
             detail: self.detail.clone(),
             errors: self.errors.clone(),
+            instance,
+            request_id,
         }
     }
+
+    /// A problem for an error answer that came without one (`body` is what it
+    /// said, as text): 4xx keep the sentence, 5xx log it and say nothing.
+    fn from_bare(status: StatusCode, body: &[u8]) -> Self {
+        let text = String::from_utf8_lossy(body);
+        let text = text.trim();
+        if status.is_server_error() {
+            tracing::error!(%status, body = %text, "error answer without a problem body");
+            let mut e = Self::new(
+                status,
+                "internal",
+                "the server failed to handle the request; the cause is in its log",
+            );
+            if status == StatusCode::SERVICE_UNAVAILABLE {
+                e.slug = "unavailable";
+                e.retry_after_secs = Some(1);
+            }
+            return e;
+        }
+        let detail = if text.is_empty() {
+            status.canonical_reason().unwrap_or("error").to_owned()
+        } else {
+            text.to_owned()
+        };
+        let slug = match status {
+            StatusCode::NOT_FOUND => "not-found",
+            StatusCode::METHOD_NOT_ALLOWED => "method-not-allowed",
+            StatusCode::PAYLOAD_TOO_LARGE => "payload-too-large",
+            StatusCode::UNSUPPORTED_MEDIA_TYPE => "unsupported-media-type",
+            _ => "bad-request",
+        };
+        Self::new(status, slug, detail)
+    }
+}
+
+/// `3 s`, `1.5 s`, `250 ms`.
+fn seconds(d: Duration) -> String {
+    if d.subsec_millis() == 0 {
+        format!("{} s", d.as_secs())
+    } else if d.as_secs() == 0 {
+        format!("{} ms", d.as_millis())
+    } else {
+        format!("{} s", d.as_secs_f64())
+    }
+}
+
+/// The request a problem answers, for [`Problem::instance`] and
+/// [`Problem::request_id`].
+#[derive(Debug, Clone)]
+struct RequestContext {
+    instance: String,
+    request_id: Option<String>,
+}
+
+tokio::task_local! {
+    static REQUEST: RequestContext;
+}
+
+/// Problem bodies larger than this are not rewritten by [`problem_context`]
+/// (no bare error answer comes near it).
+const BARE_ERROR_BODY_LIMIT: usize = 64 * 1024;
+
+/// Middleware: runs the request with its path and id known to
+/// [`ApiError::into_response`], and gives error answers that have no problem
+/// body one. Install it inside the layer that sets `x-request-id`.
+pub async fn problem_context(request: Request, next: Next) -> Response {
+    let context = RequestContext {
+        instance: request.uri().path().to_owned(),
+        request_id: request
+            .headers()
+            .get("x-request-id")
+            .map(|v| String::from_utf8_lossy(v.as_bytes()).into_owned()),
+    };
+    REQUEST
+        .scope(context, async move {
+            let response = next.run(request).await;
+            let status = response.status();
+            if !(status.is_client_error() || status.is_server_error())
+                || is_problem(response.headers().get(header::CONTENT_TYPE))
+            {
+                return response;
+            }
+            let (parts, body) = response.into_parts();
+            let bytes = axum::body::to_bytes(body, BARE_ERROR_BODY_LIMIT)
+                .await
+                .unwrap_or_default();
+            let mut problem = ApiError::from_bare(status, &bytes);
+            problem.close_connection = parts
+                .headers
+                .get(header::CONNECTION)
+                .is_some_and(|v| v.as_bytes().eq_ignore_ascii_case(b"close"));
+            let mut answer = problem.into_response();
+            for name in [header::ALLOW, header::RETRY_AFTER] {
+                if let Some(value) = parts.headers.get(&name) {
+                    answer.headers_mut().insert(name, value.clone());
+                }
+            }
+            answer
+        })
+        .await
+}
+
+fn is_problem(content_type: Option<&HeaderValue>) -> bool {
+    content_type
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .is_some_and(|essence| essence.trim().eq_ignore_ascii_case(PROBLEM_JSON))
 }
 
 impl From<StoreError> for ApiError {
@@ -255,6 +442,9 @@ impl IntoResponse for ApiError {
         if let Some(secs) = self.retry_after_secs {
             headers.insert(header::RETRY_AFTER, HeaderValue::from(secs));
         }
+        if self.close_connection {
+            headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+        }
         response
     }
 }
@@ -262,9 +452,20 @@ impl IntoResponse for ApiError {
 /// The body size limit, in bytes (8 MiB: a 2048 × 2048 occupancy grid fits).
 pub const MAX_BODY_BYTES: usize = 8 * 1024 * 1024;
 
+/// How long a request body may take to arrive, counted from when its handler
+/// starts reading it, unless the router sets another ([`BodyReadTimeout`]).
+pub const DEFAULT_BODY_READ_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// The body read timeout in force, as a request extension (the router inserts
+/// the configured one).
+#[derive(Debug, Clone, Copy)]
+pub struct BodyReadTimeout(pub Duration);
+
 /// A JSON body deserialised into `T`, with our problem answers on failure:
-/// 415 unless the content type is JSON, 413 over [`MAX_BODY_BYTES`], 400 for
-/// malformed JSON, 422 with a pointer for a wrong shape or an unknown field.
+/// 415 unless the content type is JSON, 408 (closing the connection) if the
+/// body does not arrive within the [`BodyReadTimeout`], 413 over
+/// [`MAX_BODY_BYTES`], 400 for malformed JSON or an object that repeats a
+/// key, 422 with a pointer for a wrong shape or an unknown field.
 /// As a response, plain `application/json`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Json<T>(pub T);
@@ -294,8 +495,13 @@ where
         if !is_json(req.headers().get(header::CONTENT_TYPE)) {
             return Err(ApiError::unsupported_media_type());
         }
-        let bytes = Bytes::from_request(req, state)
+        let timeout = req
+            .extensions()
+            .get::<BodyReadTimeout>()
+            .map_or(DEFAULT_BODY_READ_TIMEOUT, |t| t.0);
+        let bytes = tokio::time::timeout(timeout, Bytes::from_request(req, state))
             .await
+            .map_err(|_elapsed| ApiError::body_timeout(timeout))?
             .map_err(|rejection| match rejection {
                 BytesRejection::FailedToBufferBody(_)
                     if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE =>
@@ -304,8 +510,14 @@ where
                 }
                 other => ApiError::bad_request(format!("cannot read the body: {other}")),
             })?;
-        let value: serde_json::Value = serde_json::from_slice(&bytes)
-            .map_err(|e| ApiError::bad_request(format!("the body is not valid JSON: {e}")))?;
+        let value = strict_json::parse(&bytes).map_err(|e| match e {
+            strict_json::StrictError::Malformed(e) => {
+                ApiError::bad_request(format!("the body is not valid JSON: {e}"))
+            }
+            strict_json::StrictError::Duplicates(listed, found) => {
+                ApiError::duplicate_keys(listed, found)
+            }
+        })?;
         let parsed = crate::validation::from_json_value(value).map_err(ApiError::invalid)?;
         Ok(Json(parsed))
     }

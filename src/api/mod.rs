@@ -15,6 +15,8 @@
 //! | what | limit |
 //! |---|---|
 //! | request body | 8 MiB (413 beyond) |
+//! | request body arrival | 30 s from the start of reading it (408, `Connection: close`); `Limits::body_read_timeout`, `serve --body-read-timeout-ms` |
+//! | keys in a body | each at most once per object (400 naming every repeated key's pointer) |
 //! | page size | 1–100, default 20 |
 //! | episode `max_steps` | 1–1 000 000, default 30 000 |
 //! | queued + running episodes | 256 by default (503 + `Retry-After` beyond) |
@@ -24,6 +26,14 @@
 //! | queued + running comparisons | 16 by default |
 //! | comparison | 1–32 scenarios, 1–16 controllers, 1–16 seeds, ≤ 2000 runs |
 //! | non-streaming request time | 60 s (503) |
+//!
+//! # Problems
+//!
+//! Every error answer is `application/problem+json` ([`Problem`]) and names
+//! the request: `instance` is its path, `request_id` its `x-request-id`
+//! (generated unless the client sent one; the same id is on the request's log
+//! line). Fallbacks (404, 405), the handler timeout (503), a panic (500) and
+//! the extractors' rejections included.
 
 mod comparisons;
 mod controllers;
@@ -39,7 +49,10 @@ mod trajectory;
 mod tuning;
 
 pub use docs::{openapi, openapi_json};
-pub use error::{ApiError, FieldProblem, Json, MAX_BODY_BYTES, PROBLEM_JSON, Problem};
+pub use error::{
+    ApiError, BodyReadTimeout, DEFAULT_BODY_READ_TIMEOUT, FieldProblem, Json, MAX_BODY_BYTES,
+    PROBLEM_JSON, Problem,
+};
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -112,7 +125,7 @@ impl From<JobStatus> for Status {
 
 /// Every documented route, with its OpenAPI description.
 fn api_routes() -> OpenApiRouter<AppState> {
-    OpenApiRouter::with_openapi(docs::base())
+    let mut routes = OpenApiRouter::with_openapi(docs::base())
         .merge(health::router())
         .merge(scenarios::router())
         .merge(import::router())
@@ -120,12 +133,65 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .merge(trajectory::router())
         .merge(tuning::router())
         .merge(controllers::router())
-        .merge(comparisons::router())
+        .merge(comparisons::router());
+    declare_common_responses(routes.get_openapi_mut());
+    routes
+}
+
+/// Declares the answers that the layers and the JSON extractor give on every
+/// operation of a kind, so no handler can forget them: 408 on operations with
+/// a request body (the body read timeout), and 400 on operations with a
+/// `cursor` parameter. Responses a handler declares itself are kept.
+fn declare_common_responses(doc: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::{ContentBuilder, Ref, RefOr, ResponseBuilder};
+    let problem = |description: &str| {
+        RefOr::T(
+            ResponseBuilder::new()
+                .description(description)
+                .content(
+                    PROBLEM_JSON,
+                    ContentBuilder::new()
+                        .schema(Some(Ref::from_schema_name("Problem")))
+                        .build(),
+                )
+                .build(),
+        )
+    };
+    for item in doc.paths.paths.values_mut() {
+        for op in [
+            &mut item.get,
+            &mut item.put,
+            &mut item.post,
+            &mut item.delete,
+            &mut item.patch,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            let responses = &mut op.responses.responses;
+            if op.request_body.is_some() && !responses.contains_key("408") {
+                responses.insert(
+                    "408".to_owned(),
+                    problem("The body did not arrive within the body read timeout; the connection is closed"),
+                );
+            }
+            let pages = op
+                .parameters
+                .iter()
+                .flatten()
+                .any(|p| matches!(p, RefOr::T(p) if p.name == "cursor"));
+            if pages && !responses.contains_key("400") {
+                responses.insert("400".to_owned(), problem("Bad limit or cursor"));
+            }
+        }
+    }
 }
 
 /// The whole application: API, `/openapi.json`, `/docs`, problem+json
-/// fallbacks, body limit, timeouts, request ids and tracing.
+/// fallbacks (naming the request), body limit and read timeout, timeouts,
+/// request ids and tracing.
 pub fn router(state: AppState) -> Router {
+    let body_read_timeout = BodyReadTimeout(state.limits.body_read_timeout);
     let (api, _) = api_routes().split_for_parts();
     let middleware = ServiceBuilder::new()
         .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
@@ -147,6 +213,7 @@ pub fn router(state: AppState) -> Router {
                 .on_response(DefaultOnResponse::new().level(tracing::Level::INFO)),
         )
         .layer(PropagateRequestIdLayer::x_request_id())
+        .layer(axum::middleware::from_fn(error::problem_context))
         .layer(CatchPanicLayer::custom(|_panic| {
             axum::response::IntoResponse::into_response(ApiError::internal("a handler panicked"))
         }))
@@ -159,6 +226,7 @@ pub fn router(state: AppState) -> Router {
         .fallback(no_route)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::Extension(body_read_timeout))
         .layer(middleware)
         .with_state(state)
 }

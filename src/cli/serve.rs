@@ -41,6 +41,11 @@ pub struct ServeArgs {
     /// Job lease, milliseconds: a killed server's jobs are resumed this long after it died.
     #[arg(long, env = "CULDESAC_LEASE_MS", default_value_t = 15_000)]
     lease_ms: u64,
+    /// How long a request body may take to arrive, milliseconds (408 after),
+    /// 100 to 59 999: less than the 60 s handler timeout.
+    #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS", default_value_t = 30_000,
+          value_parser = clap::value_parser!(u64).range(100..60_000))]
+    body_read_timeout_ms: u64,
 }
 
 fn init_tracing() {
@@ -92,6 +97,7 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
             episode_queue: args.episode_queue,
             tuning_queue: args.tuning_queue,
             lease: Duration::from_millis(args.lease_ms.max(100)),
+            body_read_timeout: Duration::from_millis(args.body_read_timeout_ms),
             ..defaults
         },
     };

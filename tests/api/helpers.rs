@@ -232,3 +232,17 @@ impl SseReader {
         all
     }
 }
+
+/// Asserts a problem+json answer with this status that names the request:
+/// `instance` is `path` and `request_id` the answer's `x-request-id`.
+/// Returns its body.
+pub async fn assert_problem_of(response: reqwest::Response, status: u16, path: &str) -> Value {
+    let request_id = response.headers()["x-request-id"]
+        .to_str()
+        .expect("a visible request id")
+        .to_owned();
+    let body = assert_problem(response, status).await;
+    assert_eq!(body["instance"], path, "{body}");
+    assert_eq!(body["request_id"], request_id.as_str(), "{body}");
+    body
+}

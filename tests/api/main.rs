@@ -14,5 +14,6 @@ mod import;
 mod openapi;
 mod restart;
 mod scenarios;
+mod strict;
 mod trajectory;
 mod tuning;
