@@ -26,6 +26,7 @@
 //! | queued + running comparisons | 16 by default |
 //! | comparison | 1–32 scenarios, 1–16 controllers, 1–16 seeds, ≤ 2000 runs |
 //! | non-streaming request time | 60 s (503) |
+//! | `cursor` | what a list handed out: 1–256 characters of `A–Z a–z 0–9 _ -`, checked (400) |
 //!
 //! # Problems
 //!
@@ -34,6 +35,19 @@
 //! (generated unless the client sent one; the same id is on the request's log
 //! line). Fallbacks (404, 405), the handler timeout (503), a panic (500) and
 //! the extractors' rejections included.
+//!
+//! # Ids and paging
+//!
+//! Stored ids (episodes and the other jobs, scenarios, controllers) are
+//! UUIDv7 strings: they sort by creation time, also within one millisecond
+//! (see [`crate::store`]). Databases from before keep their UUIDv4 rows.
+//! Lists are newest first (built-ins before stored items where a list has
+//! them) and paged by keyset: `next_cursor` names where the page ended, and
+//! the next page starts strictly after it, so rows created while a client
+//! pages appear on the first page, never as duplicates or gaps. Cursors are
+//! opaque (URL-safe base64 of a versioned, checksummed position), valid until
+//! the server's cursor format changes, and any other string is a 400 naming
+//! `cursor`.
 
 mod comparisons;
 mod controllers;

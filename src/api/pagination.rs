@@ -1,9 +1,13 @@
 //! List parameters and pages, shared by every list endpoint.
 //!
 //! Lists are newest first with opaque cursors (keyset pagination in the
-//! store). Built-in items (the paper's scenarios, the default controllers)
-//! come before the stored ones; [`merged_page`] pages through both with one
-//! cursor: `b<index>` inside the built-ins, `s<store cursor>` after them.
+//! store, [`crate::store::Cursor`]). Built-in items (the paper's scenarios,
+//! the default controllers) come before the stored ones; [`merged_page`]
+//! pages through both with one kind of cursor: an offset inside the
+//! built-ins, the store's cursor after them. A cursor is the store's
+//! URL-safe base64 text, so the schema of `cursor` is that alphabet and the
+//! store's maximum length; any string of that schema is either a cursor this
+//! server handed out or a 400 naming `cursor`.
 
 use std::future::Future;
 
@@ -13,10 +17,13 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use super::error::ApiError;
-use crate::store::{MAX_PAGE_LIMIT, PageRequest, StoreError};
+use crate::store::{Cursor, MAX_PAGE_LIMIT, PageRequest, StoreError};
 
 /// Items per page when `limit` is not given.
 pub const DEFAULT_PAGE_LIMIT: u32 = 20;
+
+// The `cursor` schema below spells the store's limit as a literal.
+const _: () = assert!(crate::store::MAX_CURSOR_LEN == 256);
 
 /// Query parameters of a list.
 #[derive(Debug, Clone, Default, Deserialize, IntoParams)]
@@ -25,11 +32,14 @@ pub struct ListParams {
     /// Items per page, 1 to 100 (default 20).
     #[param(minimum = 1, maximum = 100)]
     pub limit: Option<u32>,
-    /// `next_cursor` of the previous page; omit for the first page.
+    /// `next_cursor` of the previous page, as it was; omit for the first
+    /// page. Anything else is a 400 naming `cursor`.
+    #[param(min_length = 1, max_length = 256, pattern = "^[A-Za-z0-9_-]+$")]
     pub cursor: Option<String>,
 }
 
-/// The validated list parameters (400 for a bad `limit` or an unparsable query).
+/// The validated list parameters (400 naming `limit` or `cursor` for a bad
+/// value or an unparsable query; a cursor is checked when it is used).
 #[derive(Debug, Clone)]
 pub struct List {
     /// Items wanted.
@@ -42,8 +52,15 @@ impl<S: Send + Sync> FromRequestParts<S> for List {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, _state: &S) -> Result<Self, Self::Rejection> {
-        let Query(params) = Query::<ListParams>::try_from_uri(&parts.uri)
-            .map_err(|e| ApiError::bad_parameter("limit", e.body_text()))?;
+        let Query(params) = Query::<ListParams>::try_from_uri(&parts.uri).map_err(|e| {
+            let text = e.body_text();
+            let parameter = if text.contains("cursor") {
+                "cursor"
+            } else {
+                "limit"
+            };
+            ApiError::bad_parameter(parameter, text)
+        })?;
         let limit = params.limit.unwrap_or(DEFAULT_PAGE_LIMIT);
         if !(1..=MAX_PAGE_LIMIT).contains(&limit) {
             return Err(ApiError::bad_parameter(
@@ -94,15 +111,16 @@ where
     F: FnOnce(PageRequest) -> Fut,
     Fut: Future<Output = Result<crate::store::Page<T>, ApiError>>,
 {
-    let bad_cursor = || ApiError::bad_parameter("cursor", "not a cursor this server handed out");
+    let offset = |n: usize| Cursor::Offset(u32::try_from(n).unwrap_or(u32::MAX)).encode();
     let (start, store_cursor) = match list.cursor.as_deref() {
         None => (0, None),
-        Some(c) if c.starts_with('b') => (c[1..].parse::<usize>().map_err(|_| bad_cursor())?, None),
-        Some(c) if c.starts_with('s') => (builtins.len(), Some(c[1..].to_owned())),
-        Some(_) => return Err(bad_cursor()),
+        Some(c) => match Cursor::decode(c)? {
+            Cursor::Offset(n) => (n as usize, None),
+            Cursor::Stored(_) => (builtins.len(), Some(c.to_owned())),
+        },
     };
     if start > builtins.len() {
-        return Err(bad_cursor());
+        return Err(StoreError::InvalidCursor.into());
     }
     let limit = list.limit as usize;
     let mut items: Vec<T> = builtins.into_iter().skip(start).take(limit + 1).collect();
@@ -110,7 +128,7 @@ where
         items.truncate(limit);
         return Ok(Page {
             items,
-            next_cursor: Some(format!("b{}", start + limit)),
+            next_cursor: Some(offset(start + limit)),
         });
     }
     let room = limit - items.len();
@@ -119,17 +137,17 @@ where
         // (the next page may turn out empty).
         return Ok(Page {
             items,
-            next_cursor: Some("s".to_owned()),
+            next_cursor: Some(offset(start + limit)),
         });
     }
     let stored = fetch(PageRequest {
         limit: u32::try_from(room).unwrap_or(MAX_PAGE_LIMIT),
-        cursor: store_cursor.filter(|c| !c.is_empty()),
+        cursor: store_cursor,
     })
     .await?;
     items.extend(stored.items);
     Ok(Page {
         items,
-        next_cursor: stored.next_cursor.map(|c| format!("s{c}")),
+        next_cursor: stored.next_cursor,
     })
 }

@@ -48,7 +48,7 @@
 //!   (`2026-12-13T19:10:00.123Z`), taken from the application clock, so text
 //!   order is time order and the same values work in PostgreSQL.
 //! * Lists are newest first with keyset pagination on `(created_at, id)`; the
-//!   cursor is opaque (see [`PageRequest`]).
+//!   cursor is opaque (see [`Cursor`]).
 //! * Placeholders are `$1, $2, …`, which SQLite (through sqlx) and PostgreSQL
 //!   both read.
 //!
@@ -98,7 +98,7 @@ pub use error::StoreError;
 pub use events::EventRecord;
 pub use jobs::{EnqueueOptions, Enqueued, JobKind, JobRecord, JobStatus};
 pub use lease::{ClaimedJob, LeaseStatus, LeaseToken};
-pub use page::{MAX_PAGE_LIMIT, Page, PageRequest};
+pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};
 pub use scenarios::ScenarioRecord;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 

@@ -246,3 +246,23 @@ pub async fn assert_problem_of(response: reqwest::Response, status: u16, path: &
     assert_eq!(body["request_id"], request_id.as_str(), "{body}");
     body
 }
+
+/// The first `limit` items of every page of `path` (a list), following
+/// `next_cursor` to the end.
+pub async fn all_pages(app: &TestApp, path: &str, limit: u32) -> Vec<Value> {
+    let mut items = Vec::new();
+    let mut cursor: Option<String> = None;
+    for _ in 0..10_000 {
+        let url = match &cursor {
+            None => format!("{path}?limit={limit}"),
+            Some(c) => format!("{path}?limit={limit}&cursor={c}"),
+        };
+        let page = app.get_json(&url).await;
+        items.extend(page["items"].as_array().expect("items").iter().cloned());
+        match page["next_cursor"].as_str() {
+            Some(c) => cursor = Some(c.to_owned()),
+            None => return items,
+        }
+    }
+    panic!("{path} never reached its last page");
+}

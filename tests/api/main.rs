@@ -12,6 +12,7 @@ mod errors;
 mod health;
 mod import;
 mod openapi;
+mod paging;
 mod restart;
 mod scenarios;
 mod strict;
