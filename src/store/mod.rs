@@ -34,12 +34,21 @@
 //!
 //! # Conventions
 //!
-//! * Ids are UUID v4 strings generated here.
+//! * Ids are UUIDv7 strings generated here, with the row's `created_at`, from
+//!   one reading of a per-process clock that never goes back and counts within
+//!   a millisecond; both are taken inside the inserting transaction, after
+//!   `BEGIN IMMEDIATE` has the write lock. So within a process, a row
+//!   committed later sorts strictly after every earlier one by
+//!   `(created_at, id)`, also in the same millisecond: newest first is commit
+//!   order, and a list being paged only grows at its head. Rows stored by
+//!   earlier versions keep their UUIDv4 ids; the order of `(created_at, id)`
+//!   pages them as before (within one of their milliseconds, by the random
+//!   id). Lease tokens stay UUIDv4: random, and not a sort key.
 //! * Timestamps are RFC 3339 UTC text with exactly three fractional digits
 //!   (`2026-12-13T19:10:00.123Z`), taken from the application clock, so text
 //!   order is time order and the same values work in PostgreSQL.
 //! * Lists are newest first with keyset pagination on `(created_at, id)`; the
-//!   cursor is opaque (see [`PageRequest`]).
+//!   cursor is opaque (see [`Cursor`]).
 //! * Placeholders are `$1, $2, …`, which SQLite (through sqlx) and PostgreSQL
 //!   both read.
 //!
@@ -89,7 +98,7 @@ pub use error::StoreError;
 pub use events::EventRecord;
 pub use jobs::{EnqueueOptions, Enqueued, JobKind, JobRecord, JobStatus};
 pub use lease::{ClaimedJob, LeaseStatus, LeaseToken};
-pub use page::{MAX_PAGE_LIMIT, Page, PageRequest};
+pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};
 pub use scenarios::ScenarioRecord;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 
