@@ -5,14 +5,18 @@
 //! that as the job's payload, so the queued job is self-contained and
 //! deterministic. The trajectory endpoints are in `trajectory.rs`.
 
-use axum::extract::{Path, State};
+use std::sync::Arc;
+
+use axum::body::{Body, Bytes};
+use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
-use axum::response::IntoResponse;
+use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::cache::{self, Cached, Kind, ReadCache};
 use super::error::{ApiError, Json, Problem};
 use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, controllers, scenarios};
@@ -287,19 +291,58 @@ async fn list_episodes(
 }
 
 /// One episode.
+///
+/// A completed episode never changes: it has a strong `ETag` and
+/// `Cache-Control: private, max-age=31536000, immutable`, `If-None-Match`
+/// answers 304, and the server answers it from memory. Queued, running,
+/// failed and cancelled episodes are `Cache-Control: no-cache`, without an
+/// `ETag`.
 #[utoipa::path(
     get, path = "/v1/episodes/{id}", tag = "episodes",
     params(("id" = String, Path, description = "Episode id")),
     responses(
-        (status = 200, description = "The episode", body = Episode),
+        (status = 200, description = "The episode", body = Episode, headers(
+            ("ETag" = String, description = "Completed episodes only: the strong validator of this representation"),
+            ("Cache-Control" = String, description = "`private, max-age=31536000, immutable` for a completed episode, else `no-cache`"),
+            ("Vary" = String, description = "`Accept-Encoding`"),
+            ("Content-Encoding" = String, description = "`gzip`, `br` or `zstd` when asked for by Accept-Encoding"),
+        )),
+        (status = 304, description = "Not modified: If-None-Match matches the completed episode's ETag", headers(
+            ("ETag" = String, description = "The validator that matched"),
+            ("Cache-Control" = String, description = "`private, max-age=31536000, immutable`"),
+            ("Vary" = String, description = "`Accept-Encoding`"),
+        )),
         (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn get_episode(
     State(state): State<AppState>,
+    Extension(reads): Extension<Arc<ReadCache>>,
     Path(id): Path<String>,
-) -> Result<Json<Episode>, ApiError> {
-    Ok(Json(from_job(&find_job(&state, &id).await?)?))
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    const JSON: &str = "application/json";
+    const VARY: &str = "Accept-Encoding";
+    if let Some(hit) = reads.get(Kind::Episode, &id) {
+        return Ok(cache::respond(hit, &headers, JSON, VARY));
+    }
+    let job = find_job(&state, &id).await?;
+    let body = Bytes::from(serde_json::to_vec(&from_job(&job)?).map_err(ApiError::internal)?);
+    let Some(completion) = cache::completion(&job) else {
+        let mut response = Body::from(body).into_response();
+        let out = response.headers_mut();
+        out.insert(header::CONTENT_TYPE, HeaderValue::from_static(JSON));
+        cache::set_headers(out, None, VARY);
+        return Ok(response);
+    };
+    let etag = cache::strong_etag(&[b"episode", id.as_bytes(), completion.as_bytes(), &body]);
+    let hit = Cached {
+        body,
+        etag,
+        completion,
+    };
+    reads.insert(Kind::Episode, &id, hit.clone());
+    Ok(cache::respond(hit, &headers, JSON, VARY))
 }
 
 /// Cancel an episode: a queued one at once, a running one at its next sample.

@@ -24,7 +24,9 @@
 //! | queued + running comparisons | 16 by default |
 //! | comparison | 1–32 scenarios, 1–16 controllers, 1–16 seeds, ≤ 2000 runs |
 //! | non-streaming request time | 60 s (503) |
+//! | completed episodes kept in memory | 32 MiB of bodies, each ≤ 1 MiB (see `cache.rs`) |
 
+mod cache;
 mod comparisons;
 mod controllers;
 mod docs;
@@ -45,13 +47,14 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, StatusCode, Uri};
+use axum::{Extension, Router};
 use serde::Serialize;
 use tokio_util::sync::CancellationToken;
 use tower::ServiceBuilder;
 use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::compression::CompressionLayer;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
@@ -159,6 +162,11 @@ pub fn router(state: AppState) -> Router {
         .fallback(no_route)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        // Compression (never SSE: the default predicate skips event
+        // streams), then one ETag per content coding, then the read cache.
+        .layer(CompressionLayer::new())
+        .layer(axum::middleware::from_fn(cache::etags_per_encoding))
+        .layer(Extension(Arc::new(cache::ReadCache::default())))
         .layer(middleware)
         .with_state(state)
 }

@@ -8,16 +8,26 @@
 //! the store chunk by chunk, never built whole in memory. SSE follows a
 //! running episode live (woken by the hub) and ends with an `end` event;
 //! `Last-Event-ID` (the index of the last sample seen) resumes it.
+//!
+//! `?fields=` keeps some of each sample's fields (in the sample's own order)
+//! and `?every=N` every N-th sample plus the last one; both work on the
+//! stored lines one at a time, so the answer is still streamed. Sample
+//! indices (SSE `id`) stay the original ones. Without them the bodies are
+//! the stored bytes, as before. A completed episode's answers are immutable
+//! and carry a strong ETag (see [`super::cache`]).
 
 use std::convert::Infallible;
 
 use axum::body::{Body, Bytes};
-use axum::extract::{Path, State};
-use axum::http::{HeaderMap, HeaderValue, header};
+use std::sync::Arc;
+
+use axum::extract::{Extension, Path, Query, State};
+use axum::http::{HeaderMap, HeaderValue, Uri, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::json;
+use serde_json::value::RawValue;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use utoipa::ToSchema;
@@ -25,10 +35,11 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
+use super::cache::{self, Cached, Kind, ReadCache};
 use super::episodes::{find_job, from_job};
 use super::error::{ApiError, Problem};
 use crate::jobs::{CHUNK_SAMPLES, EpisodePayload, Hub};
-use crate::sim::Sample;
+use crate::sim::{MAX_STEPS, Sample};
 use crate::store::{Chunk, MAX_CHUNKS_PER_READ};
 
 /// `application/x-ndjson`: one JSON object per line.
@@ -86,6 +97,156 @@ fn negotiate(headers: &HeaderMap) -> Result<Format, ApiError> {
     ))
 }
 
+/// The fields of a [`Sample`], in the order it is serialized (and `fields`
+/// keeps them in).
+pub const SAMPLE_FIELDS: [&str; 15] = [
+    "t",
+    "x",
+    "y",
+    "theta",
+    "v",
+    "omega",
+    "ranges",
+    "grades",
+    "mode",
+    "sense",
+    "delta",
+    "turn_sum",
+    "target_angle",
+    "steer",
+    "clearance",
+];
+
+/// The largest `every`: a trajectory holds at most `MAX_STEPS + 1` samples.
+pub const MAX_EVERY: u64 = MAX_STEPS;
+
+/// Every field: the stored line as it is.
+const ALL_FIELDS: u16 = (1 << SAMPLE_FIELDS.len()) - 1;
+
+/// The query parameters of a trajectory, as sent.
+#[derive(Debug, Default, Deserialize)]
+struct ViewParams {
+    fields: Option<String>,
+    every: Option<String>,
+}
+
+/// Which samples, and which of their fields, an answer holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct View {
+    /// Bit `i` keeps `SAMPLE_FIELDS[i]`; `None` keeps every field.
+    fields: Option<u16>,
+    /// Keep the samples whose index is a multiple of this, and the last one.
+    every: u64,
+}
+
+impl View {
+    /// Everything, byte for byte as stored.
+    const ALL: View = View {
+        fields: None,
+        every: 1,
+    };
+
+    /// `?fields=` and `?every=`, validated (400 naming the parameter).
+    fn from_uri(uri: &Uri) -> Result<View, ApiError> {
+        let Query(params) = Query::<ViewParams>::try_from_uri(uri).map_err(|e| {
+            ApiError::bad_request(format!("cannot read the query: {}", e.body_text()))
+        })?;
+        let fields = params
+            .fields
+            .as_deref()
+            .map(parse_fields)
+            .transpose()?
+            .filter(|mask| *mask != ALL_FIELDS);
+        let every = match params.every.as_deref() {
+            None => 1,
+            Some(text) => text
+                .trim()
+                .parse::<u64>()
+                .ok()
+                .filter(|n| (1..=MAX_EVERY).contains(n))
+                .ok_or_else(|| {
+                    ApiError::bad_parameter(
+                        "every",
+                        format!("every must be a whole number from 1 to {MAX_EVERY}, got {text:?}"),
+                    )
+                })?,
+        };
+        Ok(View { fields, every })
+    }
+
+    /// What distinguishes this view in an ETag.
+    fn tag(self) -> String {
+        match self.fields {
+            None => format!("fields=all;every={}", self.every),
+            Some(mask) => format!("fields={mask:x};every={}", self.every),
+        }
+    }
+
+    /// Whether sample `index` is kept (the last sample is kept regardless).
+    fn keeps(self, index: u64) -> bool {
+        index.is_multiple_of(self.every)
+    }
+
+    /// Appends one stored sample line, with this view's fields.
+    fn write(self, line: &[u8], out: &mut Vec<u8>) -> Result<(), serde_json::Error> {
+        let Some(mask) = self.fields else {
+            out.extend_from_slice(line);
+            return Ok(());
+        };
+        let sample: std::collections::HashMap<&str, &RawValue> = serde_json::from_slice(line)?;
+        out.push(b'{');
+        let mut first = true;
+        for (i, name) in SAMPLE_FIELDS.iter().enumerate() {
+            if mask & (1 << i) == 0 {
+                continue;
+            }
+            if let Some(value) = sample.get(name) {
+                if !first {
+                    out.push(b',');
+                }
+                first = false;
+                out.push(b'"');
+                out.extend_from_slice(name.as_bytes());
+                out.extend_from_slice(b"\":");
+                out.extend_from_slice(value.get().as_bytes());
+            }
+        }
+        out.push(b'}');
+        Ok(())
+    }
+}
+
+fn parse_fields(list: &str) -> Result<u16, ApiError> {
+    let known = SAMPLE_FIELDS.join(", ");
+    if list.trim().is_empty() {
+        return Err(ApiError::bad_parameter(
+            "fields",
+            format!("name at least one sample field, separated by commas, of: {known}"),
+        ));
+    }
+    let mut mask = 0u16;
+    for name in list.split(',').map(str::trim) {
+        let Some(i) = SAMPLE_FIELDS.iter().position(|f| *f == name) else {
+            return Err(ApiError::bad_parameter(
+                "fields",
+                format!("{name:?} is not a sample field; the fields are {known}"),
+            ));
+        };
+        mask |= 1 << i;
+    }
+    Ok(mask)
+}
+
+impl Format {
+    fn name(self) -> &'static str {
+        match self {
+            Format::Json => "json",
+            Format::Ndjson => "ndjson",
+            Format::EventStream => "sse",
+        }
+    }
+}
+
 /// An episode's trajectory.
 ///
 /// By `Accept`: `application/json` (default) → `{"episode_id", "status",
@@ -94,40 +255,107 @@ fn negotiate(headers: &HeaderMap) -> Result<Format, ApiError> {
 /// sample's index), live while the episode runs, then one `end` event with
 /// `{"status", "outcome", "metrics"}`. JSON and NDJSON hold the samples
 /// stored so far. SSE honours `Last-Event-ID` and sends keep-alive comments.
+///
+/// `fields` keeps only the named sample fields (each sample keeps them in
+/// its usual order); `every=N` keeps the samples whose index is a multiple
+/// of N and always the last sample. SSE `id`s stay the samples' own
+/// indices, so `Last-Event-ID` resumes a thinned stream too. Without these
+/// parameters the answer holds every field of every sample.
+///
+/// A completed episode's trajectory never changes: each representation
+/// (format, `fields`, `every`, content coding, and `Last-Event-ID` for SSE)
+/// has a strong `ETag` and `Cache-Control: private, max-age=31536000,
+/// immutable`, and `If-None-Match` answers 304. Otherwise `Cache-Control:
+/// no-cache` and no `ETag`. JSON and NDJSON are compressed (gzip, br, zstd)
+/// when `Accept-Encoding` asks for it; SSE never is.
 #[utoipa::path(
     get, path = "/v1/episodes/{id}/trajectory", tag = "episodes",
-    params(("id" = String, Path, description = "Episode id")),
+    params(
+        ("id" = String, Path, description = "Episode id"),
+        ("fields" = Option<String>, Query,
+            description = "Sample fields to keep, comma-separated, any of t, x, y, theta, v, omega, ranges, grades, mode, sense, delta, turn_sum, target_angle, steer, clearance (default: all).",
+            pattern = r"^(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance)(,(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance))*$",
+            example = "t,x,y,theta"),
+        ("every" = Option<u64>, Query,
+            description = "Keep every N-th sample (indices 0, N, 2N, …) and always the last one; 1 to 1 000 000 (default 1).",
+            minimum = 1, maximum = 1_000_000, example = 10),
+        ("Last-Event-ID" = Option<u64>, Header,
+            description = "SSE only: the index of the last sample received; the stream resumes after it."),
+    ),
     responses(
         (status = 200, description = "The trajectory", content(
             (Trajectory = "application/json"),
             (String = "application/x-ndjson"),
             (String = "text/event-stream"),
+        ), headers(
+            ("ETag" = String, description = "Completed episodes only: the strong validator of this representation"),
+            ("Cache-Control" = String, description = "`private, max-age=31536000, immutable` for a completed episode, else `no-cache`"),
+            ("Vary" = String, description = "`Accept, Accept-Encoding` (and `Last-Event-ID` for SSE)"),
+            ("Content-Encoding" = String, description = "`gzip`, `br` or `zstd` when asked for by Accept-Encoding (never for SSE)"),
         )),
+        (status = 304, description = "Not modified: If-None-Match matches the completed episode's ETag", headers(
+            ("ETag" = String, description = "The validator that matched"),
+            ("Cache-Control" = String, description = "`private, max-age=31536000, immutable`"),
+            ("Vary" = String, description = "As for 200"),
+        )),
+        (status = 400, description = "Bad fields or every", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
         (status = 406, description = "No supported format in Accept", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn get_trajectory(
     State(state): State<AppState>,
+    Extension(reads): Extension<Arc<ReadCache>>,
     Path(id): Path<String>,
+    uri: Uri,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let format = negotiate(&headers)?;
-    let job = find_job(&state, &id).await?;
-    match format {
+    let view = View::from_uri(&uri)?;
+    let after = match format {
+        Format::EventStream => super::job_views::last_event_id::<u64>(&headers),
+        _ => None,
+    };
+    // A cached episode is completed: no need to read its row.
+    let (status, completion) = match reads.get(Kind::Episode, &id) {
+        Some(hit) => (super::Status::Completed, Some(hit.completion)),
+        None => {
+            let job = find_job(&state, &id).await?;
+            (super::Status::from(job.status), cache::completion(&job))
+        }
+    };
+    let vary = match format {
+        Format::EventStream => "Accept, Accept-Encoding, Last-Event-ID",
+        _ => "Accept, Accept-Encoding",
+    };
+    let etag = completion.map(|completion| {
+        let after = after.map_or_else(|| "-".to_owned(), |n| n.to_string());
+        cache::strong_etag(&[
+            b"trajectory",
+            id.as_bytes(),
+            completion.as_bytes(),
+            format.name().as_bytes(),
+            view.tag().as_bytes(),
+            after.as_bytes(),
+        ])
+    });
+    if let Some(etag) = &etag
+        && cache::not_modified(&headers, etag)
+    {
+        return Ok(cache::not_modified_response(etag, vary));
+    }
+    let mut response = match format {
         Format::EventStream => {
-            let after = super::job_views::last_event_id::<u64>(&headers);
             let start = after.map_or(0, |n| n + 1);
             let (tx, rx) = mpsc::channel(64);
-            tokio::spawn(stream_events(state, id, start, tx));
-            Ok(Sse::new(ReceiverStream::new(rx))
+            tokio::spawn(stream_events(state, id, start, view, tx));
+            Sse::new(ReceiverStream::new(rx))
                 .keep_alive(KeepAlive::default())
-                .into_response())
+                .into_response()
         }
         Format::Ndjson | Format::Json => {
             let (tx, rx) = mpsc::channel::<Result<Bytes, Infallible>>(8);
-            let status = super::Status::from(job.status);
-            tokio::spawn(stream_body(state, id, format, status, tx));
+            tokio::spawn(stream_body(state, id, format, status, view, tx));
             let content_type = if format == Format::Ndjson {
                 NDJSON
             } else {
@@ -137,9 +365,11 @@ async fn get_trajectory(
             response
                 .headers_mut()
                 .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
-            Ok(response)
+            response
         }
-    }
+    };
+    cache::set_headers(response.headers_mut(), etag.as_ref(), vary);
+    Ok(response)
 }
 
 /// Reads every stored chunk from `from_seq` on, a batch at a time.
@@ -151,16 +381,45 @@ async fn chunks_from(state: &AppState, id: &str, from_seq: i64) -> Result<Vec<Ch
         .map_err(|e| tracing::error!(job_id = %id, error = %e, "reading chunks failed"))
 }
 
+fn lines(bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
+    bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty())
+}
+
+/// Appends one sample to a JSON array (comma-separated) or NDJSON body.
+fn emit(
+    format: Format,
+    view: View,
+    line: &[u8],
+    first: &mut bool,
+    out: &mut Vec<u8>,
+) -> Result<(), serde_json::Error> {
+    if format == Format::Json {
+        if !*first {
+            out.push(b',');
+        }
+        *first = false;
+        view.write(line, out)
+    } else {
+        view.write(line, out)?;
+        out.push(b'\n');
+        Ok(())
+    }
+}
+
 async fn stream_body(
     state: AppState,
     id: String,
     format: Format,
     status: super::Status,
+    view: View,
     tx: mpsc::Sender<Result<Bytes, Infallible>>,
 ) {
     let send = |bytes: Vec<u8>| {
         let tx = tx.clone();
         async move { tx.send(Ok(Bytes::from(bytes))).await.is_ok() }
+    };
+    let failed = |e: serde_json::Error| {
+        tracing::error!(job_id = %id, error = %e, "a stored sample is not a JSON object");
     };
     if format == Format::Json {
         let head = json!({ "episode_id": id, "status": status }).to_string();
@@ -172,6 +431,9 @@ async fn stream_body(
     }
     let mut seq = 0i64;
     let mut first = true;
+    let mut index = 0u64;
+    // The latest sample read and not sent: sent at the end, being the last.
+    let mut pending: Option<Vec<u8>> = None;
     loop {
         let Ok(chunks) = chunks_from(&state, &id, seq).await else {
             return; // the client sees a truncated body rather than a lie
@@ -179,20 +441,29 @@ async fn stream_body(
         let done = chunks.len() < MAX_CHUNKS_PER_READ as usize;
         for chunk in chunks {
             seq = chunk.seq + 1;
-            let bytes = if format == Format::Json {
+            let bytes = if format == Format::Ndjson && view == View::ALL {
+                chunk.bytes
+            } else {
                 let mut out = Vec::with_capacity(chunk.bytes.len() + 1);
-                for line in chunk.bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty()) {
-                    if !first {
-                        out.push(b',');
+                let mut tail = None;
+                for line in lines(&chunk.bytes) {
+                    if view.keeps(index) {
+                        if let Err(e) = emit(format, view, line, &mut first, &mut out) {
+                            return failed(e);
+                        }
+                        tail = None;
+                        pending = None;
+                    } else {
+                        tail = Some(line);
                     }
-                    first = false;
-                    out.extend_from_slice(line);
+                    index += 1;
+                }
+                if let Some(line) = tail {
+                    pending = Some(line.to_vec());
                 }
                 out
-            } else {
-                chunk.bytes
             };
-            if !send(bytes).await {
+            if !bytes.is_empty() && !send(bytes).await {
                 return;
             }
         }
@@ -200,18 +471,44 @@ async fn stream_body(
             break;
         }
     }
+    if let Some(line) = pending {
+        let mut out = Vec::with_capacity(line.len() + 1);
+        if let Err(e) = emit(format, view, &line, &mut first, &mut out) {
+            return failed(e);
+        }
+        if !send(out).await {
+            return;
+        }
+    }
     if format == Format::Json {
         send(b"]}".to_vec()).await;
     }
 }
 
+fn sample_event(view: View, index: u64, line: &[u8]) -> Result<Event, serde_json::Error> {
+    let event = Event::default().event("sample").id(index.to_string());
+    Ok(if view.fields.is_none() {
+        event.data(String::from_utf8_lossy(line))
+    } else {
+        let mut out = Vec::with_capacity(line.len());
+        view.write(line, &mut out)?;
+        event.data(String::from_utf8_lossy(&out))
+    })
+}
+
 async fn stream_events(
     state: AppState,
     id: String,
-    mut next_sample: u64,
+    start: u64,
+    view: View,
     tx: mpsc::Sender<Result<Event, Infallible>>,
 ) {
     let mut changes = state.hub.subscribe();
+    // The next sample to read (those before it were sent or thinned out).
+    let mut next_sample = start;
+    // The latest sample read and not sent (thinned out by `every`): sent
+    // before `end`, being the last one.
+    let mut pending: Option<(u64, Vec<u8>)> = None;
     loop {
         // Read the status before the chunks: a job seen finished has all of
         // its chunks stored already.
@@ -228,25 +525,41 @@ async fn stream_events(
             exhausted = chunks.len() < MAX_CHUNKS_PER_READ as usize;
             for chunk in chunks {
                 let base = u64::try_from(chunk.seq).unwrap_or(0) * CHUNK_SAMPLES as u64;
-                let lines = chunk.bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty());
-                for (i, line) in lines.enumerate() {
+                let mut tail = None;
+                for (i, line) in lines(&chunk.bytes).enumerate() {
                     let index = base + i as u64;
                     if index < next_sample {
                         continue;
                     }
-                    let data = String::from_utf8_lossy(line);
-                    let event = Event::default()
-                        .event("sample")
-                        .id(index.to_string())
-                        .data(data);
+                    next_sample = index + 1;
+                    if !view.keeps(index) {
+                        tail = Some((index, line));
+                        continue;
+                    }
+                    tail = None;
+                    pending = None;
+                    let Ok(event) = sample_event(view, index, line) else {
+                        tracing::error!(job_id = %id, index, "a stored sample is not a JSON object");
+                        return;
+                    };
                     if tx.send(Ok(event)).await.is_err() {
                         return;
                     }
-                    next_sample = index + 1;
+                }
+                if let Some((index, line)) = tail {
+                    pending = Some((index, line.to_vec()));
                 }
             }
         }
         if job.status.is_terminal() {
+            if let Some((index, line)) = pending.take() {
+                let Ok(event) = sample_event(view, index, &line) else {
+                    return;
+                };
+                if tx.send(Ok(event)).await.is_err() {
+                    return;
+                }
+            }
             let end = match from_job(&job) {
                 Ok(e) => json!({ "status": e.status, "outcome": e.outcome, "metrics": e.metrics }),
                 Err(_) => json!({ "status": super::Status::from(job.status) }),
@@ -267,19 +580,50 @@ async fn stream_events(
 /// An SVG picture of the episode: the world, the path coloured by target
 /// mode, start, goal and a caption (of the samples stored so far, while it
 /// runs).
+///
+/// A completed episode's picture never changes: it has a strong `ETag` and
+/// `Cache-Control: private, max-age=31536000, immutable`, `If-None-Match`
+/// answers 304, and the server keeps it in memory. Otherwise `Cache-Control:
+/// no-cache`. Compressed when `Accept-Encoding` asks for it.
 #[utoipa::path(
     get, path = "/v1/episodes/{id}/plot.svg", tag = "episodes",
     params(("id" = String, Path, description = "Episode id")),
     responses(
-        (status = 200, description = "The picture", content_type = "image/svg+xml", body = String),
+        (status = 200, description = "The picture", content_type = "image/svg+xml", body = String, headers(
+            ("ETag" = String, description = "Completed episodes only: the strong validator of this representation"),
+            ("Cache-Control" = String, description = "`private, max-age=31536000, immutable` for a completed episode, else `no-cache`"),
+            ("Vary" = String, description = "`Accept-Encoding`"),
+            ("Content-Encoding" = String, description = "`gzip`, `br` or `zstd` when asked for by Accept-Encoding"),
+        )),
+        (status = 304, description = "Not modified: If-None-Match matches the completed episode's ETag", headers(
+            ("ETag" = String, description = "The validator that matched"),
+            ("Cache-Control" = String, description = "`private, max-age=31536000, immutable`"),
+            ("Vary" = String, description = "`Accept-Encoding`"),
+        )),
         (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn get_plot(
     State(state): State<AppState>,
+    Extension(reads): Extension<Arc<ReadCache>>,
     Path(id): Path<String>,
+    headers: HeaderMap,
 ) -> Result<Response, ApiError> {
+    const SVG: &str = "image/svg+xml";
+    const VARY: &str = "Accept-Encoding";
+    if let Some(hit) = reads.get(Kind::Plot, &id) {
+        return Ok(cache::respond(hit, &headers, SVG, VARY));
+    }
     let job = find_job(&state, &id).await?;
+    let completion = cache::completion(&job);
+    let etag = completion
+        .as_ref()
+        .map(|c| cache::strong_etag(&[b"plot", id.as_bytes(), c.as_bytes()]));
+    if let Some(etag) = &etag
+        && cache::not_modified(&headers, etag)
+    {
+        return Ok(cache::not_modified_response(etag, VARY));
+    }
     let episode = from_job(&job)?;
     let payload: EpisodePayload =
         serde_json::from_value(job.payload.clone()).map_err(ApiError::internal)?;
@@ -293,7 +637,7 @@ async fn get_plot(
         let done = chunks.len() < MAX_CHUNKS_PER_READ as usize;
         for chunk in chunks {
             seq = chunk.seq + 1;
-            for line in chunk.bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty()) {
+            for line in lines(&chunk.bytes) {
                 let sample: Sample = serde_json::from_slice(line).map_err(ApiError::internal)?;
                 samples.push(sample);
             }
@@ -316,12 +660,101 @@ async fn get_plot(
     })
     .await
     .map_err(ApiError::internal)??;
-    Ok((
-        [(
-            header::CONTENT_TYPE,
-            HeaderValue::from_static("image/svg+xml"),
-        )],
-        svg,
-    )
-        .into_response())
+    let body = Bytes::from(svg);
+    if let (Some(etag), Some(completion)) = (etag, completion) {
+        let hit = Cached {
+            body,
+            etag,
+            completion,
+        };
+        reads.insert(Kind::Plot, &id, hit.clone());
+        return Ok(cache::respond(hit, &headers, SVG, VARY));
+    }
+    let mut response = Body::from(body).into_response();
+    let out = response.headers_mut();
+    out.insert(header::CONTENT_TYPE, HeaderValue::from_static(SVG));
+    cache::set_headers(out, None, VARY);
+    Ok(response)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_line() -> String {
+        let sample: Sample = serde_json::from_value(json!({
+            "t": 0.1, "x": 1.25, "y": -2.0, "theta": 0.5, "v": 0.3, "omega": -0.01,
+            "ranges": [1.0, null, 2.5, null, null, null, null, 0.75],
+            "grades": {"r": 0.0, "rf": 0.1, "f": 0.2, "lf": 0.3, "l": 0.4, "no": 0.5},
+            "mode": "virtual", "sense": -1, "delta": 0.7, "turn_sum": 5.5,
+            "target_angle": 0.2, "steer": -0.3, "clearance": 0.42
+        }))
+        .expect("a sample");
+        serde_json::to_string(&sample).unwrap()
+    }
+
+    #[test]
+    fn sample_fields_are_those_of_sample_in_its_order() {
+        let line = sample_line();
+        let value: serde_json::Value = serde_json::from_str(&line).unwrap();
+        let keys: Vec<&str> = value
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        let mut sorted = SAMPLE_FIELDS.to_vec();
+        sorted.sort_unstable();
+        let mut keys_sorted = keys.clone();
+        keys_sorted.sort_unstable();
+        assert_eq!(
+            keys_sorted, sorted,
+            "SAMPLE_FIELDS lists every field of Sample"
+        );
+        // Serialization order: each field appears in the line in SAMPLE_FIELDS order.
+        let positions: Vec<usize> = SAMPLE_FIELDS
+            .iter()
+            .map(|f| line.find(&format!("\"{f}\":")).unwrap())
+            .collect();
+        assert!(positions.windows(2).all(|w| w[0] < w[1]), "{line}");
+    }
+
+    #[test]
+    fn every_field_is_the_stored_line_itself_and_a_subset_keeps_the_values_verbatim() {
+        let line = sample_line();
+        let all = View {
+            fields: Some(ALL_FIELDS),
+            every: 1,
+        };
+        let mut out = Vec::new();
+        all.write(line.as_bytes(), &mut out).unwrap();
+        assert_eq!(String::from_utf8(out).unwrap(), line);
+        let some = View {
+            fields: Some(parse_fields("grades,t,ranges").unwrap()),
+            every: 1,
+        };
+        let mut out = Vec::new();
+        some.write(line.as_bytes(), &mut out).unwrap();
+        assert_eq!(
+            String::from_utf8(out).unwrap(),
+            r#"{"t":0.1,"ranges":[1.0,null,2.5,null,null,null,null,0.75],"grades":{"r":0.0,"rf":0.1,"f":0.2,"lf":0.3,"l":0.4,"no":0.5}}"#
+        );
+        assert!(parse_fields("t,speed").is_err());
+        assert!(parse_fields("").is_err());
+        assert!(parse_fields("t,,x").is_err());
+    }
+
+    #[test]
+    fn the_documented_fields_pattern_names_every_field() {
+        let doc = serde_json::to_value(crate::api::openapi()).unwrap();
+        let params = doc["paths"]["/v1/episodes/{id}/trajectory"]["get"]["parameters"]
+            .as_array()
+            .unwrap();
+        let fields = params.iter().find(|p| p["name"] == "fields").unwrap();
+        let one = format!("({})", SAMPLE_FIELDS.join("|"));
+        assert_eq!(fields["schema"]["pattern"], format!("^{one}(,{one})*$"));
+        let every = params.iter().find(|p| p["name"] == "every").unwrap();
+        assert_eq!(every["schema"]["minimum"], 1);
+        assert_eq!(every["schema"]["maximum"], MAX_EVERY);
+    }
 }

@@ -4,6 +4,7 @@
 
 mod helpers;
 
+mod caching;
 mod comparisons;
 mod concurrency;
 mod controllers;
@@ -14,5 +15,6 @@ mod import;
 mod openapi;
 mod restart;
 mod scenarios;
+mod servers;
 mod trajectory;
 mod tuning;

@@ -129,3 +129,202 @@ async fn the_plot_is_an_svg_picture_of_the_episode() {
     assert!(svg.contains("reached_goal") || svg.contains(':'));
     app.stop().await;
 }
+
+/// `sample` restricted to `fields`, in the sample's own order.
+fn project(sample: &Value, fields: &[&str]) -> Value {
+    let object = sample.as_object().unwrap();
+    Value::Object(
+        object
+            .iter()
+            .filter(|(k, _)| fields.contains(&k.as_str()))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect(),
+    )
+}
+
+/// The indices `every` keeps out of `total`: 0, N, 2N, … and the last.
+fn thinned(total: usize, every: usize) -> Vec<usize> {
+    let mut kept: Vec<usize> = (0..total).step_by(every).collect();
+    if kept.last() != Some(&(total - 1)) {
+        kept.push(total - 1);
+    }
+    kept
+}
+
+#[tokio::test]
+async fn fields_and_every_thin_json_ndjson_and_sse_alike_keeping_the_last_sample() {
+    let app = spawn_app().await;
+    let (id, _) = completed_episode(&app).await;
+    let path = format!("/v1/episodes/{id}/trajectory");
+    let full: Value = app.get(&path).await.json().await.unwrap();
+    let samples = full["samples"].as_array().unwrap();
+    let fields = ["t", "x", "theta"];
+    let kept = thinned(samples.len(), 100);
+    assert_ne!(
+        (samples.len() - 1) % 100,
+        0,
+        "the last sample is not a multiple"
+    );
+    let expected: Vec<Value> = kept
+        .iter()
+        .map(|&i| project(&samples[i], &fields))
+        .collect();
+    // Asked in another order: the samples keep their own.
+    let query = format!("{path}?fields=theta,x,t&every=100");
+
+    let json = get_with_accept(&app, &query, "application/json").await;
+    assert_eq!(json.status(), 200);
+    let text = json.text().await.unwrap();
+    let body: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(body["episode_id"], id.as_str());
+    assert_eq!(body["status"], "completed");
+    assert_eq!(body["samples"].as_array().unwrap(), &expected);
+    assert!(
+        text.contains(r#"{"t":0.0,"x":0.0,"theta":"#),
+        "{}",
+        &text[..200]
+    );
+
+    let ndjson = get_with_accept(&app, &query, "application/x-ndjson")
+        .await
+        .text()
+        .await
+        .unwrap();
+    let lines: Vec<Value> = ndjson
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines, expected);
+
+    let events = SseReader::new(get_with_accept(&app, &query, "text/event-stream").await)
+        .collect()
+        .await;
+    let (end, sample_events) = events.split_last().unwrap();
+    assert_eq!(end.event, "end");
+    let ids: Vec<String> = sample_events
+        .iter()
+        .map(|e| e.id.clone().unwrap())
+        .collect();
+    let kept_ids: Vec<String> = kept.iter().map(|i| i.to_string()).collect();
+    assert_eq!(ids, kept_ids, "SSE ids are the original sample indices");
+    let data: Vec<Value> = sample_events
+        .iter()
+        .map(|e| serde_json::from_str(&e.data).unwrap())
+        .collect();
+    assert_eq!(data, expected);
+
+    // `fields` alone, `every` alone.
+    let only_t: Value = app
+        .get(&format!("{path}?fields=t"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let ts: Vec<Value> = samples.iter().map(|s| project(s, &["t"])).collect();
+    assert_eq!(only_t["samples"].as_array().unwrap(), &ts);
+    let every_7: Value = app
+        .get(&format!("{path}?every=7"))
+        .await
+        .json()
+        .await
+        .unwrap();
+    let whole: Vec<Value> = thinned(samples.len(), 7)
+        .iter()
+        .map(|&i| samples[i].clone())
+        .collect();
+    assert_eq!(every_7["samples"].as_array().unwrap(), &whole);
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn every_field_and_every_1_are_the_default_body_byte_for_byte() {
+    let app = spawn_app().await;
+    let (id, _) = completed_episode(&app).await;
+    let path = format!("/v1/episodes/{id}/trajectory");
+    let all =
+        "t,x,y,theta,v,omega,ranges,grades,mode,sense,delta,turn_sum,target_angle,steer,clearance";
+    for accept in ["application/json", "application/x-ndjson"] {
+        let default = get_with_accept(&app, &path, accept)
+            .await
+            .bytes()
+            .await
+            .unwrap();
+        let explicit = get_with_accept(&app, &format!("{path}?fields={all}&every=1"), accept)
+            .await
+            .bytes()
+            .await
+            .unwrap();
+        assert_eq!(default, explicit, "{accept}");
+    }
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn last_event_id_resumes_a_thinned_stream_at_the_next_kept_index() {
+    let app = spawn_app().await;
+    let (id, episode) = completed_episode(&app).await;
+    let total = episode["samples"].as_u64().unwrap() as usize;
+    let path = format!("/v1/episodes/{id}/trajectory?every=100&fields=x");
+    let resume = |after: String| {
+        let request = app
+            .client
+            .get(app.url(&path))
+            .header("accept", "text/event-stream")
+            .header("last-event-id", after);
+        async move {
+            SseReader::new(request.send().await.unwrap())
+                .collect()
+                .await
+        }
+    };
+    let events = resume("250".into()).await;
+    let ids: Vec<Option<String>> = events.iter().map(|e| e.id.clone()).collect();
+    let mut expected: Vec<Option<String>> = thinned(total, 100)
+        .into_iter()
+        .filter(|&i| i > 250)
+        .map(|i| Some(i.to_string()))
+        .collect();
+    expected.push(None); // `end`
+    assert_eq!(ids, expected);
+    // After the last sample, only `end` is left.
+    let events = resume((total - 1).to_string()).await;
+    assert_eq!(events.len(), 1);
+    assert_eq!(events[0].event, "end");
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn bad_fields_or_every_is_a_400_problem_naming_the_parameter() {
+    let app = spawn_app().await;
+    let (id, _) = completed_episode(&app).await;
+    for (query, parameter) in [
+        ("fields=t,speed", "fields"),
+        ("fields=", "fields"),
+        ("fields=t,,x", "fields"),
+        ("every=0", "every"),
+        ("every=-3", "every"),
+        ("every=ten", "every"),
+        ("every=1000001", "every"),
+        ("every=", "every"),
+    ] {
+        for accept in [
+            "application/json",
+            "application/x-ndjson",
+            "text/event-stream",
+        ] {
+            let r = get_with_accept(
+                &app,
+                &format!("/v1/episodes/{id}/trajectory?{query}"),
+                accept,
+            )
+            .await;
+            let problem = assert_problem(r, 400).await;
+            assert_eq!(problem["errors"][0]["parameter"], parameter, "{query}");
+        }
+    }
+    let r = app
+        .get(&format!("/v1/episodes/{id}/trajectory?every=1000000"))
+        .await;
+    assert_eq!(r.status(), 200, "the documented maximum is accepted");
+    app.stop().await;
+}
