@@ -1,7 +1,9 @@
 //! What the three job resources (episodes, tuning jobs, comparisons) share:
 //! finding a job of one kind by id, a page of them turned into their wire
-//! views, cancelling one, and reading a reconnecting stream's `Last-Event-ID`. Each resource keeps its own handlers, because each carries its
-//! own OpenAPI annotations.
+//! views, cancelling one, and what their event streams share: reading a
+//! reconnecting stream's `Last-Event-ID`, and the `shutdown` event that ends
+//! a live stream when the server stops. Each resource keeps its own
+//! handlers, because each carries its own OpenAPI annotations.
 
 use super::AppState;
 use super::error::ApiError;
@@ -58,4 +60,26 @@ pub(super) fn last_event_id<N: std::str::FromStr>(headers: &axum::http::HeaderMa
         .get("last-event-id")
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.trim().parse::<N>().ok())
+}
+
+/// How long a client should wait before reconnecting after a `shutdown`
+/// event, seconds (also the event's SSE `retry`).
+pub(super) const SHUTDOWN_RETRY_AFTER_SECS: u64 = 3;
+
+/// The last event of a live stream cut by a server shutdown, so that a
+/// client can tell it from the end of the job: `event: shutdown`, `retry`,
+/// and `{"reason": "server shutting down", "retry_after_s": 3}`. It has no
+/// `id`, so a client's `Last-Event-ID` stays that of the last event it
+/// received, and reconnecting with it continues exactly there.
+pub(super) fn shutdown_event() -> axum::response::sse::Event {
+    axum::response::sse::Event::default()
+        .event("shutdown")
+        .retry(std::time::Duration::from_secs(SHUTDOWN_RETRY_AFTER_SECS))
+        .data(
+            serde_json::json!({
+                "reason": "server shutting down",
+                "retry_after_s": SHUTDOWN_RETRY_AFTER_SECS,
+            })
+            .to_string(),
+        )
 }

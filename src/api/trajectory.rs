@@ -7,7 +7,8 @@
 //! and the SSE answer sends one `sample` event per line — each streamed from
 //! the store chunk by chunk, never built whole in memory. SSE follows a
 //! running episode live (woken by the hub) and ends with an `end` event;
-//! `Last-Event-ID` (the index of the last sample seen) resumes it.
+//! `Last-Event-ID` (the index of the last sample seen) resumes it. A live
+//! stream cut by a server shutdown ends with a `shutdown` event instead.
 //!
 //! `?fields=` keeps some of each sample's fields (in the sample's own order)
 //! and `?every=N` every N-th sample plus the last one; both work on the
@@ -255,6 +256,10 @@ impl Format {
 /// sample's index), live while the episode runs, then one `end` event with
 /// `{"status", "outcome", "metrics"}`. JSON and NDJSON hold the samples
 /// stored so far. SSE honours `Last-Event-ID` and sends keep-alive comments.
+/// When the server shuts down during a live stream, the stream ends with one
+/// `shutdown` event, `{"reason": "server shutting down", "retry_after_s": 3}`
+/// (and an SSE `retry` of as long), instead of `end`: reconnect with
+/// `Last-Event-ID` and the stream continues with the next sample.
 ///
 /// `fields` keeps only the named sample fields (each sample keeps them in
 /// its usual order); `every=N` keeps the samples whose index is a multiple
@@ -570,7 +575,10 @@ async fn stream_events(
             return;
         }
         tokio::select! {
-            _ = state.shutdown.cancelled() => return,
+            _ = state.shutdown.cancelled() => {
+                let _ = tx.send(Ok(super::job_views::shutdown_event())).await;
+                return;
+            }
             _ = tx.closed() => return,
             _ = Hub::wait_changed(&mut changes) => {}
         }

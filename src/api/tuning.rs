@@ -367,6 +367,13 @@ async fn cancel_tuning_job(
 /// exactly one final event: `completed` (`{"controller_id", "result"}`),
 /// `failed` (`{"error"}`) or `cancelled` (`{}`), and the stream ends.
 /// `Last-Event-ID` resumes after that event number.
+///
+/// When the server shuts down while the job is queued or running, the
+/// stream ends instead with one `shutdown` event, `{"reason": "server
+/// shutting down", "retry_after_s": 3}` (and an SSE `retry` of as long):
+/// the job is not finished. Reconnect with `Last-Event-ID` (to this or
+/// another server on the same database) and the stream continues with the
+/// next event; the job resumes from its last generation.
 #[utoipa::path(
     get, path = "/v1/tuning-jobs/{id}/events", tag = "tuning",
     params(("id" = String, Path, description = "Tuning job id")),
@@ -434,7 +441,10 @@ async fn stream_events(
             return;
         }
         tokio::select! {
-            _ = state.shutdown.cancelled() => return,
+            _ = state.shutdown.cancelled() => {
+                let _ = tx.send(Ok(super::job_views::shutdown_event())).await;
+                return;
+            }
             _ = tx.closed() => return,
             _ = Hub::wait_changed(&mut changes) => {}
         }

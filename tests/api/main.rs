@@ -16,5 +16,6 @@ mod openapi;
 mod restart;
 mod scenarios;
 mod servers;
+mod shutdown;
 mod trajectory;
 mod tuning;
