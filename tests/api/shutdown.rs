@@ -30,9 +30,10 @@ async fn a_live_tuning_stream_ends_with_shutdown_and_continues_exactly_on_the_ne
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("culdesac.db");
     let mut request = small_tuning(5);
-    request["generations"] = json!(40);
+    request["generations"] = json!(200);
 
-    // First life: a few generations, then a graceful stop hands the job back.
+    // First life: a few generations, then a graceful stop hands the job back
+    // (200 generations of a few milliseconds: it cannot finish meanwhile).
     let first = Server::start(&db, limits(0, 1)).await;
     let job = first.post_json("/v1/tuning-jobs", &request).await;
     let path = format!("/v1/tuning-jobs/{}", job["id"].as_str().unwrap());
@@ -78,7 +79,7 @@ async fn a_live_tuning_stream_ends_with_shutdown_and_continues_exactly_on_the_ne
         &seen[..],
         "no event lost or repeated"
     );
-    assert_eq!(seen.len(), 40);
+    assert_eq!(seen.len(), 200);
     third.stop().await;
 }
 
