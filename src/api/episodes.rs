@@ -5,18 +5,14 @@
 //! that as the job's payload, so the queued job is self-contained and
 //! deterministic. The trajectory endpoints are in `trajectory.rs`.
 
-use std::sync::Arc;
-
-use axum::body::{Body, Bytes};
-use axum::extract::{Extension, Path, State};
+use axum::extract::{Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
-use axum::response::{IntoResponse, Response};
+use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::cache::{self, Cached, Kind, ReadCache};
 use super::error::{ApiError, Json, Problem};
 use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, controllers, scenarios};
@@ -317,19 +313,21 @@ async fn list_episodes(
 )]
 async fn get_episode(
     State(state): State<AppState>,
-    Extension(reads): Extension<Arc<ReadCache>>,
+    axum::Extension(reads): axum::Extension<std::sync::Arc<super::cache::ReadCache>>,
     Path(id): Path<String>,
     headers: HeaderMap,
-) -> Result<Response, ApiError> {
+) -> Result<axum::response::Response, ApiError> {
+    use super::cache::{self, Cached, Kind};
     const JSON: &str = "application/json";
     const VARY: &str = "Accept-Encoding";
     if let Some(hit) = reads.get(Kind::Episode, &id) {
         return Ok(cache::respond(hit, &headers, JSON, VARY));
     }
     let job = find_job(&state, &id).await?;
-    let body = Bytes::from(serde_json::to_vec(&from_job(&job)?).map_err(ApiError::internal)?);
+    let body = serde_json::to_vec(&from_job(&job)?).map_err(ApiError::internal)?;
+    let body = axum::body::Bytes::from(body);
     let Some(completion) = cache::completion(&job) else {
-        let mut response = Body::from(body).into_response();
+        let mut response = axum::body::Body::from(body).into_response();
         let out = response.headers_mut();
         out.insert(header::CONTENT_TYPE, HeaderValue::from_static(JSON));
         cache::set_headers(out, None, VARY);
