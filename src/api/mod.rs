@@ -27,6 +27,7 @@
 //! | comparison | 1–32 scenarios, 1–16 controllers, 1–16 seeds, ≤ 2000 runs |
 //! | non-streaming request time | 60 s (503) |
 //! | `cursor` | what a list handed out: 1–256 characters of `A–Z a–z 0–9 _ -`, checked (400) |
+//! | completed episodes kept in memory | 32 MiB of bodies, each ≤ 1 MiB (see `cache.rs`) |
 //!
 //! # Problems
 //!
@@ -49,6 +50,7 @@
 //! the server's cursor format changes, and any other string is a 400 naming
 //! `cursor`.
 
+mod cache;
 mod comparisons;
 mod controllers;
 mod docs;
@@ -73,13 +75,14 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, StatusCode, Uri};
+use axum::{Extension, Router};
 use serde::Serialize;
 use tokio_util::sync::CancellationToken;
 use tower::ServiceBuilder;
 use tower_http::catch_panic::CatchPanicLayer;
+use tower_http::compression::CompressionLayer;
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
@@ -228,6 +231,11 @@ pub fn router(state: AppState) -> Router {
                 .on_response(DefaultOnResponse::new().level(tracing::Level::INFO)),
         )
         .layer(PropagateRequestIdLayer::x_request_id())
+        // One ETag per content coding, outside the compression (which never
+        // touches SSE: its default predicate skips event streams); the
+        // problem middleware inside it reads bodies uncompressed.
+        .layer(axum::middleware::from_fn(cache::etags_per_encoding))
+        .layer(CompressionLayer::new())
         .layer(axum::middleware::from_fn(error::problem_context))
         .layer(CatchPanicLayer::custom(|_panic| {
             axum::response::IntoResponse::into_response(ApiError::internal("a handler panicked"))
@@ -242,6 +250,7 @@ pub fn router(state: AppState) -> Router {
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(axum::Extension(body_read_timeout))
+        .layer(Extension(Arc::new(cache::ReadCache::default())))
         .layer(middleware)
         .with_state(state)
 }

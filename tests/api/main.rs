@@ -4,6 +4,7 @@
 
 mod helpers;
 
+mod caching;
 mod comparisons;
 mod concurrency;
 mod contract;
@@ -16,6 +17,8 @@ mod openapi;
 mod paging;
 mod restart;
 mod scenarios;
+mod servers;
+mod shutdown;
 mod strict;
 mod trajectory;
 mod tuning;
