@@ -159,7 +159,7 @@ def test_the_trajectory_as_json_is_the_typed_samples():
 
 def test_the_trajectory_as_ndjson_is_the_same_samples():
     ep = snail_episode()
-    as_json = http.get(f"/v1/episodes/{ep.id}/trajectory").json()["samples"]
+    as_json = [s.to_dict() for s in get_trajectory.sync(ep.id, client=client).samples]
     r = http.get(f"/v1/episodes/{ep.id}/trajectory", headers={"accept": "application/x-ndjson"})
     assert r.status_code == 200, r.status_code
     assert r.headers["content-type"].startswith("application/x-ndjson"), r.headers
