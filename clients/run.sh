@@ -16,7 +16,7 @@ url=${1:-${CULDESAC_URL:?usage: clients/run.sh URL}}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 failed=()
-stage() { printf -- '--- %s\n' "$1"; }
+stage() { printf -- '--- %s (at %d s)\n' "$1" "$SECONDS"; }
 
 stage "python: install the pinned generator (clients/python/requirements.txt)"
 python3 -m venv "$tmp/venv"
@@ -54,7 +54,7 @@ CULDESAC_URL=$url node dist/roundtrip.js || failed+=("typescript round trip")
 cd ../..
 
 if ((${#failed[@]})); then
-  printf 'generated clients FAILED: %s\n' "$(IFS=,; echo "${failed[*]}")"
+  printf "generated clients FAILED after %d s: %s\n" "$SECONDS" "$(IFS=,; echo "${failed[*]}")"
   exit 1
 fi
-echo "generated clients passed"
+echo "generated clients passed in $SECONDS s"
