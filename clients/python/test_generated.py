@@ -40,6 +40,7 @@ from culdesac_client.models import (
     PageScenario,
     Problem,
     Sample,
+    SampleFields,
     Scenario,
     ScenarioSource,
     ScenarioSpec,
@@ -151,7 +152,8 @@ def test_the_trajectory_as_json_is_the_typed_samples():
     assert traj.status == Status.COMPLETED
     assert len(traj.samples) == ep.samples, (len(traj.samples), ep.samples)
     first, last = traj.samples[0], traj.samples[-1]
-    assert isinstance(first, Sample)
+    # JSON samples are SampleFields: `?fields=` may keep only some fields.
+    assert isinstance(first, SampleFields)
     assert first.t == 0.0 and len(first.ranges) == 8, (first.t, first.ranges)
     assert {s.mode.value for s in traj.samples} == {"real", "virtual"}
     assert abs(last.t - ep.metrics.time_s) < 1e-9, (last.t, ep.metrics.time_s)

@@ -39,6 +39,7 @@ pub fn refine(doc: &mut Value) {
     close_variants(doc, "ObstacleSpec");
     merge_flattened(doc);
     page_items_by_ref(doc);
+    partial_samples(doc);
     open_objects(doc);
     either_or(doc);
     event_streams(doc);
@@ -179,6 +180,25 @@ fn page_items_by_ref(doc: &mut Value) {
             .unwrap_or_else(|| panic!("Page_{name} has no items"));
         items["items"] = schema_ref(&name);
     }
+}
+
+// ---------------------------------------------------------------- samples
+
+/// `?fields=` keeps some of a sample's fields, so a trajectory's samples are
+/// `SampleFields`: the properties of `Sample`, none of them required.
+fn partial_samples(doc: &mut Value) {
+    let mut partial = Value::Object(schema(doc, "Sample").clone());
+    partial["required"] = json!([]);
+    partial["description"] = json!(
+        "A sample: every field of `Sample`, or those that the trajectory's `fields` parameter names."
+    );
+    schemas(doc).insert("SampleFields".into(), partial);
+    let trajectory = schema(doc, "Trajectory");
+    let samples = trajectory
+        .get_mut("properties")
+        .and_then(|p| p.get_mut("samples"))
+        .expect("Trajectory has samples");
+    samples["items"] = schema_ref("SampleFields");
 }
 
 // ---------------------------------------------------------------- open objects
@@ -346,7 +366,7 @@ fn event_streams(doc: &mut Value) {
         "description": "One event of a trajectory stream: `sample` events (`id` = the sample's \
     index), then one `end`, or `shutdown` when the server stops first.",
         "oneOf": [
-            event("sample", "One sample.", schema_ref("Sample"), true),
+            event("sample", "One sample (the fields that `fields` names).", schema_ref("SampleFields"), true),
             event("end", "The episode ended; the stream closes.", json!({
                 "type": "object",
                 "required": ["status"],

@@ -38,6 +38,12 @@ pub struct ServeArgs {
     /// Queued plus running tuning jobs before submissions get 503.
     #[arg(long, env = "CULDESAC_TUNING_QUEUE", default_value_t = culdesac::config::DEFAULT_TUNING_QUEUE)]
     tuning_queue: u64,
+    /// Comparisons run at once.
+    #[arg(long, env = "CULDESAC_COMPARISON_WORKERS", default_value_t = 1)]
+    comparison_workers: usize,
+    /// Queued plus running comparisons before submissions get 503.
+    #[arg(long, env = "CULDESAC_COMPARISON_QUEUE", default_value_t = culdesac::config::DEFAULT_COMPARISON_QUEUE)]
+    comparison_queue: u64,
     /// Job lease, milliseconds: a killed server's jobs are resumed this long after it died.
     #[arg(long, env = "CULDESAC_LEASE_MS", default_value_t = 15_000)]
     lease_ms: u64,
@@ -96,6 +102,8 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
             tuning_threads: args.tuning_threads.unwrap_or(defaults.tuning_threads),
             episode_queue: args.episode_queue,
             tuning_queue: args.tuning_queue,
+            comparison_workers: args.comparison_workers.max(1),
+            comparison_queue: args.comparison_queue,
             lease: Duration::from_millis(args.lease_ms.max(100)),
             body_read_timeout: Duration::from_millis(args.body_read_timeout_ms),
             ..defaults

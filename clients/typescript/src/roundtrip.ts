@@ -11,6 +11,8 @@ import type { components, paths } from "./generated/schema.js";
 
 type Episode = components["schemas"]["Episode"];
 type Sample = components["schemas"]["Sample"];
+// JSON trajectories hold SampleFields: `?fields=` may keep only some fields.
+type SampleFields = components["schemas"]["SampleFields"];
 type Problem = components["schemas"]["Problem"];
 
 const baseUrl = process.env.CULDESAC_URL ?? "http://127.0.0.1:8080";
@@ -98,8 +100,11 @@ const tests: [string, () => Promise<void>][] = [
       check(data !== undefined, `GET trajectory: ${response.status}`);
       check(data.episode_id === episode.id, "episode_id");
       check(data.samples.length === samples, `${data.samples.length} samples, episode says ${samples}`);
-      const last: Sample | undefined = data.samples[data.samples.length - 1];
-      check(last !== undefined && Math.abs(last.t - (episode.metrics?.time_s ?? NaN)) < 1e-9, "last sample's t");
+      const last: SampleFields | undefined = data.samples[data.samples.length - 1];
+      check(
+        last !== undefined && Math.abs((last.t ?? NaN) - (episode.metrics?.time_s ?? NaN)) < 1e-9,
+        "last sample's t",
+      );
     },
   ],
   [
