@@ -26,7 +26,12 @@ episode `max_steps` 1–1 000 000 (default 30 000); 256 queued or running episod
 tuning jobs by default (503 with `Retry-After` beyond); tuning population 4–512, generations \
 1–1000, 1–32 scenarios, 1–8 episode seeds, `max_steps` 1–100 000, at most 2 000 000 \
 episodes per run; comparisons of 1–32 scenarios, 1–16 controllers and 1–16 seeds, at most \
-2000 runs, 16 queued or running by default; non-streaming requests time out after 60 s (503).",
+2000 runs, 16 queued or running by default; non-streaming requests time out after 60 s (503); \
+request bodies must arrive within 30 s by default (408).\n\n\
+A key repeated in a JSON body is a 400 naming its pointer. Every problem carries `instance` (the \
+request path) and `request_id` (the `x-request-id` of the request). Ids are UUIDv7; list cursors are \
+opaque. Completed episodes, their trajectories and plots never change: they carry strong ETags and \
+answer `If-None-Match` with 304. Responses are compressed when the client accepts gzip, br or zstd.",
         license(name = "MIT OR Apache-2.0"),
     ),
     tags(
