@@ -52,7 +52,7 @@ pub(super) fn base() -> utoipa::openapi::OpenApi {
 }
 
 /// The OpenAPI document of every route: derived from the handlers, then
-/// refined with what derive cannot say ([`super::refine`]).
+/// refined with what derive cannot say (see `api/refine.rs`).
 pub fn openapi() -> serde_json::Value {
     let mut doc = serde_json::to_value(super::api_routes().into_openapi())
         .expect("an OpenAPI document serialises to JSON");

@@ -296,7 +296,7 @@ impl ApiError {
     }
 
     /// The problem document, naming the request being answered when there is
-    /// one (see [`problem_context`]).
+    /// one (see `problem_context`).
     pub fn problem(&self) -> Problem {
         let (instance, request_id) = REQUEST
             .try_with(|r| (Some(r.instance.clone()), r.request_id.clone()))
