@@ -42,7 +42,7 @@ npm ci --no-audit --no-fund --loglevel=error
 
 stage "typescript: generate the types"
 rm -rf src/generated dist
-npx --no-install openapi-typescript ../../openapi/openapi.json -o src/generated/schema.d.ts
+npx --no-install openapi-typescript ../../openapi/openapi.json -o src/generated/schema.d.ts --default-non-nullable false
 
 stage "typescript: type-check (tsc --noEmit --strict)"
 npx --no-install tsc --noEmit --strict || failed+=("typescript type-check")

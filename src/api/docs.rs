@@ -34,6 +34,12 @@ opaque. Completed episodes, their trajectories and plots never change: they carr
 answer `If-None-Match` with 304. Responses are compressed when the client accepts gzip, br or zstd.",
         license(name = "MIT OR Apache-2.0"),
     ),
+    components(schemas(
+        crate::nav::NavigatorParams,
+        crate::nav::PureFuzzyParams,
+        crate::nav::WallFollowParams,
+        crate::nav::XuTsoParams,
+    )),
     tags(
         (name = "health", description = "Liveness and readiness"),
         (name = "scenarios", description = "Worlds with a start and a goal"),

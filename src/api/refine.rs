@@ -234,6 +234,8 @@ fn open_objects(doc: &mut Value) {
 
 /// Request bodies whose fields come in exclusive pairs.
 fn either_or(doc: &mut Value) {
+    params_by_kind(doc, "ControllerSpec");
+    params_by_kind(doc, "ComparisonControllerRequest");
     exactly_one(doc, "EpisodeRequest", "scenario", "scenario_id");
     at_most_one(doc, "EpisodeRequest", "controller", "controller_id");
     exactly_one(doc, "TuningRequest", "scenario_ids", "scenarios");
@@ -245,6 +247,58 @@ fn either_or(doc: &mut Value) {
         "params",
         "controller_id",
     );
+}
+
+/// Which parameter set each controller kind takes (`ControllerSpec::build`).
+const PARAMS_OF_KIND: &[(&[&str], &str)] = &[
+    (
+        &["genetic_fuzzy", "heading_only", "binary_grades"],
+        "NavigatorParams",
+    ),
+    (&["pure_fuzzy"], "PureFuzzyParams"),
+    (&["zhu_yang", "bug2", "bug1"], "WallFollowParams"),
+    (&["xu_tso"], "XuTsoParams"),
+];
+
+/// `params` are overrides of the parameter set of `kind`: one branch per
+/// set, so a schema-valid override names only fields that kind has (every
+/// field has a default, so none is required).
+fn params_by_kind(doc: &mut Value, name: &str) {
+    let kinds: Vec<&str> = PARAMS_OF_KIND
+        .iter()
+        .flat_map(|(k, _)| k.iter().copied())
+        .collect();
+    let listed = doc
+        .pointer("/components/schemas/ControllerKind/enum")
+        .and_then(Value::as_array)
+        .expect("ControllerKind is an enum");
+    assert_eq!(
+        listed.len(),
+        kinds.len(),
+        "every controller kind has its parameter set"
+    );
+    for (_, set) in PARAMS_OF_KIND {
+        assert!(schemas(doc).contains_key(*set), "no schema {set}");
+    }
+    let branches: Vec<Value> = PARAMS_OF_KIND
+        .iter()
+        .map(|(kinds, set)| {
+            // `null` too: a comparison controller may send `"kind": null`
+            // beside a `controller_id` (the property's own schema decides
+            // whether null is allowed at all).
+            let mut names: Vec<Value> = kinds.iter().map(|k| json!(k)).collect();
+            names.push(Value::Null);
+            json!({
+                "properties": {
+                    "kind": { "enum": names },
+                    "params": { "oneOf": [schema_ref(set), { "type": "null" }] },
+                },
+            })
+        })
+        .collect();
+    // Without `kind` (a comparison controller named by `controller_id`) any
+    // branch may hold; `exactly_one` below requires `kind` or the id.
+    add_constraint(schema(doc, name), json!({ "anyOf": branches }));
 }
 
 /// The property's schema without its `null` alternative.
