@@ -33,6 +33,23 @@ impl Service {
         let store = Store::open(&config.database)
             .await
             .with_context(|| format!("cannot open the database {}", config.database.display()))?;
+        let keyed = store.any_active_key().await?;
+        if !keyed && !config.listen.ip().is_loopback() {
+            if !config.limits.allow_anonymous {
+                anyhow::bail!(
+                    "refusing to listen on {} without an API key: anyone who can reach it could \
+                     use and read everything. Create a key first (`culdesac keys create --database {} \
+                     --name NAME --scope admin`), or pass --allow-anonymous to run open",
+                    config.listen,
+                    config.database.display()
+                );
+            }
+            tracing::warn!(listen = %config.listen, "running open on a non-loopback address (--allow-anonymous): no API key exists, every client is an administrator");
+        } else if !keyed {
+            tracing::info!(
+                "no API key exists: running open on loopback (create one with `culdesac keys create`)"
+            );
+        }
         let listener = tokio::net::TcpListener::bind(config.listen)
             .await
             .with_context(|| format!("cannot listen on {}", config.listen))?;
@@ -47,10 +64,12 @@ impl Service {
             limits: Arc::new(config.limits.clone()),
             shutdown: shutdown.clone(),
             workers_ready: workers.ready_flag(),
+            rate: Arc::new(crate::api::RateBuckets::new(&config.limits)),
         };
         let app = router(state);
         let stop = shutdown.clone();
         let task = tokio::spawn(async move {
+            let app = app.into_make_service_with_connect_info::<SocketAddr>();
             let served = axum::serve(listener, app)
                 .with_graceful_shutdown(stop.cancelled_owned())
                 .await;

@@ -6,6 +6,8 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use crate::store::Quotas;
+
 /// Everything [`crate::app::Service`] needs to run.
 #[derive(Clone, Debug)]
 pub struct ServiceConfig {
@@ -45,6 +47,91 @@ pub struct Limits {
     /// than the 60 s handler timeout ([`crate::api::REQUEST_TIMEOUT`]), which
     /// answers 503 instead.
     pub body_read_timeout: Duration,
+    /// Serve requests without a key even when keys exist (as the anonymous
+    /// principal, write scope), and let a service on a non-loopback address
+    /// start without any key (then it runs open). `serve --allow-anonymous`.
+    pub allow_anonymous: bool,
+    /// Quotas, enforced at admission (429).
+    pub quotas: QuotaLimits,
+    /// Request-rate limits (429).
+    pub rate: RateLimits,
+}
+
+/// The quotas of each principal and of the whole server. Every principal
+/// with a key gets `per_key` (keys that share a name share one quota); so
+/// does the anonymous principal of `--allow-anonymous` once keys exist. A
+/// service running open (no key exists) is one user: only the server's
+/// quotas apply.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct QuotaLimits {
+    /// Each principal's quotas.
+    pub per_key: Quotas,
+    /// The server's quotas, over all principals.
+    pub server: Quotas,
+    /// The most steps one episode may ask for (`max_steps`), per key.
+    pub steps_per_episode: u64,
+    /// The most episodes one tuning job may evaluate (population ×
+    /// generations × scenarios × seeds), per key.
+    pub evaluations_per_job: u64,
+}
+
+/// Default per-key quota of queued plus running jobs.
+pub const DEFAULT_KEY_ACTIVE_JOBS: u64 = 32;
+/// Default per-key quota of episode steps per 24 hours (3 333 episodes of the
+/// default 30 000 steps, or about 55 hours of simulated time).
+pub const DEFAULT_KEY_STEPS_PER_DAY: u64 = 100_000_000;
+/// Default per-key quota of stored bytes (5 GiB).
+pub const DEFAULT_KEY_STORED_BYTES: u64 = 5 * 1024 * 1024 * 1024;
+/// Default per-key quota of evaluations per tuning job.
+pub const DEFAULT_KEY_EVALUATIONS_PER_JOB: u64 = 500_000;
+
+impl Default for QuotaLimits {
+    fn default() -> Self {
+        QuotaLimits {
+            per_key: Quotas {
+                active_jobs: Some(DEFAULT_KEY_ACTIVE_JOBS),
+                steps_per_day: Some(DEFAULT_KEY_STEPS_PER_DAY),
+                stored_bytes: Some(DEFAULT_KEY_STORED_BYTES),
+            },
+            server: Quotas::default(),
+            steps_per_episode: crate::sim::MAX_STEPS,
+            evaluations_per_job: DEFAULT_KEY_EVALUATIONS_PER_JOB,
+        }
+    }
+}
+
+/// Request-rate limits: a token bucket per key and per client address,
+/// refilled at `per_second` and holding `burst` requests.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RateLimits {
+    /// Requests per second of each key (`None`: unlimited).
+    pub per_key: Option<f64>,
+    /// Requests per second of each client address (`None`: unlimited).
+    pub per_address: Option<f64>,
+    /// Requests a bucket holds: how many may come at once after a pause.
+    pub burst: u32,
+    /// Loopback clients skip the per-address limit: behind a reverse proxy on
+    /// the same host every client has a loopback address, and one bucket for
+    /// all of them would throttle everyone together.
+    pub exempt_loopback: bool,
+}
+
+/// Default request rate of a key.
+pub const DEFAULT_RATE_PER_KEY: f64 = 50.0;
+/// Default request rate of a client address.
+pub const DEFAULT_RATE_PER_ADDRESS: f64 = 100.0;
+/// Default bucket size.
+pub const DEFAULT_RATE_BURST: u32 = 100;
+
+impl Default for RateLimits {
+    fn default() -> Self {
+        RateLimits {
+            per_key: Some(DEFAULT_RATE_PER_KEY),
+            per_address: Some(DEFAULT_RATE_PER_ADDRESS),
+            burst: DEFAULT_RATE_BURST,
+            exempt_loopback: true,
+        }
+    }
 }
 
 /// Default capacity of the episode queue.
@@ -72,6 +159,9 @@ impl Default for Limits {
             lease: DEFAULT_LEASE,
             retry_after_secs: 2,
             body_read_timeout: DEFAULT_BODY_READ_TIMEOUT,
+            allow_anonymous: false,
+            quotas: QuotaLimits::default(),
+            rate: RateLimits::default(),
         }
     }
 }

@@ -10,7 +10,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use culdesac::store::{
-    EnqueueOptions, JobKind, JobStatus, LeaseStatus, NewController, PageRequest, Store, StoreError,
+    EnqueueOptions, JobKind, JobStatus, LeaseStatus, NewController, Owner, PageRequest, Sees,
+    Store, StoreError,
 };
 use serde_json::json;
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
@@ -62,7 +63,7 @@ async fn migrations_apply_on_a_fresh_file_and_reopening_is_idempotent() {
     let (dir, store) = fresh().await;
     store.ping().await.unwrap();
     let scenario = store
-        .insert_scenario(Some("trap"), &json!({ "obstacles": [] }))
+        .insert_scenario(&Owner::default(), Some("trap"), &json!({ "obstacles": [] }))
         .await
         .unwrap();
     store.close().await;
@@ -109,7 +110,11 @@ async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps()
     for i in 0..23 {
         let name = (i % 2 == 0).then(|| format!("scenario {i}"));
         let record = store
-            .insert_scenario(name.as_deref(), &json!({ "i": i, "x": 0.1 + i as f64 }))
+            .insert_scenario(
+                &Owner::default(),
+                name.as_deref(),
+                &json!({ "i": i, "x": 0.1 + i as f64 }),
+            )
             .await
             .unwrap();
         assert_eq!(record.document["i"], i);
@@ -124,14 +129,14 @@ async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps()
     let mut seen = Vec::new();
     let mut page = PageRequest::first(5);
     loop {
-        let got = store.list_scenarios(&page).await.unwrap();
+        let got = store.list_scenarios(Sees::Everything, &page).await.unwrap();
         assert!(got.items.len() <= 5);
         seen.extend(got.items);
         // A scenario added mid-way belongs to the first page, not to later
         // ones, also in the same millisecond (ids are time-ordered).
         if seen.len() == 5 {
             store
-                .insert_scenario(None, &json!({ "late": true }))
+                .insert_scenario(&Owner::default(), None, &json!({ "late": true }))
                 .await
                 .unwrap();
         }
@@ -155,7 +160,7 @@ async fn all_scenarios(store: &Store, limit: u32) -> Vec<culdesac::store::Scenar
     let mut seen = Vec::new();
     let mut page = PageRequest::first(limit);
     loop {
-        let got = store.list_scenarios(&page).await.unwrap();
+        let got = store.list_scenarios(Sees::Everything, &page).await.unwrap();
         seen.extend(got.items);
         match got.next_cursor {
             Some(cursor) => page = PageRequest::after(limit, cursor),
@@ -171,7 +176,10 @@ async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_
     // millisecond, ordered by their ids alone.
     let batch: Vec<(Option<String>, serde_json::Value)> =
         (0..300).map(|i| (None, json!({ "batch": i }))).collect();
-    let mut tied = store.insert_scenarios(&batch).await.unwrap();
+    let mut tied = store
+        .insert_scenarios(&Owner::default(), &batch)
+        .await
+        .unwrap();
     assert!(tied.iter().all(|r| r.created_at == tied[0].created_at));
 
     // Writers that keep adding single rows and small batches (so many of
@@ -186,10 +194,13 @@ async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_
             while !done.load(std::sync::atomic::Ordering::SeqCst) || n < 20 {
                 if n % 5 == 4 {
                     let rows = vec![(None, json!({ "w": w, "n": n })); 3];
-                    store.insert_scenarios(&rows).await.unwrap();
+                    store
+                        .insert_scenarios(&Owner::default(), &rows)
+                        .await
+                        .unwrap();
                 } else {
                     store
-                        .insert_scenario(None, &json!({ "w": w, "n": n }))
+                        .insert_scenario(&Owner::default(), None, &json!({ "w": w, "n": n }))
                         .await
                         .unwrap();
                 }
@@ -201,7 +212,7 @@ async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_
     // Let the writers get going, then page from the head while they write.
     let head = tied.last().unwrap().id.clone();
     while store
-        .list_scenarios(&PageRequest::first(20))
+        .list_scenarios(Sees::Everything, &PageRequest::first(20))
         .await
         .unwrap()
         .items[0]
@@ -282,7 +293,7 @@ async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones() {
     let mut new = Vec::new();
     for i in 0..5 {
         let r = store
-            .insert_scenario(None, &json!({ "new": i }))
+            .insert_scenario(&Owner::default(), None, &json!({ "new": i }))
             .await
             .unwrap();
         assert_eq!(&r.id[14..15], "7", "{}", r.id);
@@ -307,20 +318,23 @@ async fn a_foreign_cursor_is_rejected_and_page_sizes_are_clamped() {
     let (_dir, store) = fresh().await;
     for i in 0..3 {
         store
-            .insert_scenario(None, &json!({ "i": i }))
+            .insert_scenario(&Owner::default(), None, &json!({ "i": i }))
             .await
             .unwrap();
     }
     let err = store
-        .list_scenarios(&PageRequest::after(10, "not-a-cursor"))
+        .list_scenarios(Sees::Everything, &PageRequest::after(10, "not-a-cursor"))
         .await
         .unwrap_err();
     assert!(matches!(err, StoreError::InvalidCursor), "{err:?}");
-    let zero = store.list_scenarios(&PageRequest::first(0)).await.unwrap();
+    let zero = store
+        .list_scenarios(Sees::Everything, &PageRequest::first(0))
+        .await
+        .unwrap();
     assert_eq!(zero.items.len(), 1, "a limit of 0 is clamped to 1");
     assert!(zero.next_cursor.is_some());
     let huge = store
-        .list_scenarios(&PageRequest::first(10_000))
+        .list_scenarios(Sees::Everything, &PageRequest::first(10_000))
         .await
         .unwrap();
     assert_eq!((huge.items.len(), huge.next_cursor), (3, None));
@@ -335,6 +349,7 @@ async fn controllers_round_trip_and_page_newest_first() {
             kind: "genetic_fuzzy".into(),
             params: json!({ "gains": [i, 0.5, 1e-3] }),
             source: json!("builtin"),
+            ..NewController::default()
         };
         inserted.push(store.insert_controller(&controller).await.unwrap());
     }
@@ -348,12 +363,12 @@ async fn controllers_round_trip_and_page_newest_first() {
     assert_eq!(store.get_controller("missing").await.unwrap(), None);
 
     let first = store
-        .list_controllers(&PageRequest::first(4))
+        .list_controllers(Sees::Everything, &PageRequest::first(4))
         .await
         .unwrap();
     let cursor = first.next_cursor.clone().unwrap();
     let second = store
-        .list_controllers(&PageRequest::after(4, cursor))
+        .list_controllers(Sees::Everything, &PageRequest::after(4, cursor))
         .await
         .unwrap();
     assert_eq!(second.next_cursor, None);
@@ -380,7 +395,7 @@ async fn jobs_are_listed_newest_first_and_filtered_by_kind() {
     let mut page = PageRequest::first(4);
     loop {
         let got = store
-            .list_jobs(Some(JobKind::Episode), &page)
+            .list_jobs(Some(JobKind::Episode), Sees::Everything, &page)
             .await
             .unwrap();
         seen.extend(got.items);
@@ -392,7 +407,7 @@ async fn jobs_are_listed_newest_first_and_filtered_by_kind() {
     episodes.sort_by(|a, b| (&b.created_at, &b.id).cmp(&(&a.created_at, &a.id)));
     assert_eq!(seen, episodes);
     let all = store
-        .list_jobs(None, &PageRequest::first(100))
+        .list_jobs(None, Sees::Everything, &PageRequest::first(100))
         .await
         .unwrap();
     assert_eq!(all.items.len(), 18);
@@ -436,7 +451,7 @@ async fn an_idempotency_key_returns_the_first_job_and_rejects_a_different_reques
         .unwrap_err();
     assert!(matches!(err, StoreError::Conflict(_)), "{err:?}");
     let jobs = store
-        .list_jobs(None, &PageRequest::first(10))
+        .list_jobs(None, Sees::Everything, &PageRequest::first(10))
         .await
         .unwrap();
     assert_eq!(jobs.items.len(), 1);
@@ -600,6 +615,7 @@ async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write() 
         kind: "k".into(),
         params: json!({}),
         source: json!("builtin"),
+        ..NewController::default()
     };
     assert_eq!(
         store
@@ -881,6 +897,7 @@ async fn completing_a_tuning_job_creates_its_controller_and_links_it() {
         kind: "genetic_fuzzy".into(),
         params: json!({ "weights": [0.25, 0.75] }),
         source: json!({ "tuning_job": id }),
+        ..NewController::default()
     };
     let created = store
         .complete_tuning(

@@ -49,7 +49,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
-use crate::store::{JobRecord, JobStatus};
+use crate::store::{JobRecord, JobStatus, Owner};
 
 /// `Cache-Control` of an immutable (completed) resource.
 pub const IMMUTABLE: &str = "private, max-age=31536000, immutable";
@@ -77,6 +77,9 @@ pub struct Cached {
     pub etag: HeaderValue,
     /// The episode's completion (see [`completion`]).
     pub completion: Arc<str>,
+    /// Whose episode it is: a hit is served only to a caller that may see
+    /// it (anyone else gets the 404 of the store path).
+    pub owner: Owner,
 }
 
 /// What an entry is of.
@@ -179,6 +182,17 @@ impl ReadCache {
         lru.order.insert(tick, key.clone());
         lru.map.insert(key, Slot { value, tick, cost });
         lru.bytes += cost;
+    }
+
+    /// Forgets every entry of `id` (the episode was deleted).
+    pub fn evict(&self, id: &str) {
+        let mut lru = self.lock();
+        for kind in [Kind::Episode, Kind::Plot] {
+            if let Some(slot) = lru.map.remove(&(kind, Arc::from(id))) {
+                lru.order.remove(&slot.tick);
+                lru.bytes -= slot.cost;
+            }
+        }
     }
 
     /// Entries and bytes held.
@@ -341,6 +355,7 @@ mod tests {
             body: Bytes::from(body.to_owned()),
             etag: strong_etag(&[body.as_bytes()]),
             completion: Arc::from("t#1"),
+            owner: Owner::default(),
         }
     }
 

@@ -21,6 +21,7 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth::Caller;
 use super::episodes::location;
 use super::error::{ApiError, Json, Problem};
 use super::pagination::{List, ListParams, Page};
@@ -29,7 +30,7 @@ use crate::jobs::{ComparedController, ComparedScenario, ComparisonPayload};
 use crate::nav::{ControllerKind, ControllerSpec};
 use crate::scenario::ScenarioSpec;
 use crate::sim::{DEFAULT_MAX_STEPS, MAX_STEPS};
-use crate::store::{JobKind, JobRecord, JobStatus};
+use crate::store::{Admission, Admitted, JobKind, JobRecord, JobStatus};
 use crate::validation::{FieldError, ValidationErrors};
 
 /// Scenarios per comparison, at most.
@@ -194,8 +195,8 @@ fn from_job(job: &JobRecord) -> Result<Comparison, ApiError> {
     })
 }
 
-async fn find_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
-    super::job_views::find_job_of(state, JobKind::Comparison, "comparison", id).await
+async fn find_job(state: &AppState, caller: &Caller, id: &str) -> Result<JobRecord, ApiError> {
+    super::job_views::find_job_of(state, caller, JobKind::Comparison, "comparison", id).await
 }
 
 /// `label`, or `label#2`, `label#3`… if an earlier entry took it.
@@ -249,6 +250,7 @@ fn count_error(errors: &mut Vec<FieldError>, pointer: &str, what: &str, n: usize
 )]
 async fn create_comparison(
     State(state): State<AppState>,
+    caller: Caller,
     Json(request): Json<ComparisonRequest>,
 ) -> Result<impl IntoResponse, ApiError> {
     let mut errors = Vec::new();
@@ -359,9 +361,11 @@ async fn create_comparison(
         }
         (None, Some(ids)) => {
             for (i, id) in ids.iter().enumerate() {
-                let found = scenarios::find(&state.store, id).await?.ok_or_else(|| {
-                    ApiError::unknown_reference("scenario", id, &format!("/scenario_ids/{i}"))
-                })?;
+                let found = scenarios::find(&state.store, &caller, id)
+                    .await?
+                    .ok_or_else(|| {
+                        ApiError::unknown_reference("scenario", id, &format!("/scenario_ids/{i}"))
+                    })?;
                 scenarios.push(ComparedScenario {
                     label: id.clone(),
                     scenario_id: Some(id.clone()),
@@ -381,16 +385,15 @@ async fn create_comparison(
         let (label, controller) = match (spec, &entry.controller_id) {
             (Some(spec), _) => (spec.kind.as_str().to_owned(), spec),
             (None, Some(id)) => {
-                let (_, config) =
-                    controllers::resolve(&state.store, id)
-                        .await?
-                        .ok_or_else(|| {
-                            ApiError::unknown_reference(
-                                "controller",
-                                id,
-                                &format!("/controllers/{i}/controller_id"),
-                            )
-                        })?;
+                let (_, config) = controllers::resolve(&state.store, &caller, id)
+                    .await?
+                    .ok_or_else(|| {
+                        ApiError::unknown_reference(
+                            "controller",
+                            id,
+                            &format!("/controllers/{i}/controller_id"),
+                        )
+                    })?;
                 (id.clone(), config.to_spec())
             }
             (None, None) => return Err(ApiError::internal("an unchecked controller entry")),
@@ -418,17 +421,28 @@ async fn create_comparison(
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;
-    let job = state
+    let admission = Admission {
+        capacity: limits.comparison_queue,
+        owner: &caller.owner,
+        owner_quotas: caller.quotas(limits),
+        server_quotas: &limits.quotas.server,
+        steps: 0,
+    };
+    let job = match state
         .store
-        .enqueue_bounded(JobKind::Comparison, &payload, limits.comparison_queue)
+        .admit(JobKind::Comparison, &payload, &admission)
         .await?
-        .ok_or_else(|| {
-            ApiError::queue_full(
+    {
+        Admitted::Job(job) => *job,
+        refused => {
+            return Err(super::job_views::refused(
+                &state,
                 "comparison",
                 limits.comparison_queue,
-                limits.retry_after_secs,
-            )
-        })?;
+                refused,
+            ));
+        }
+    };
     state.hub.notify_queued();
     tracing::info!(job_id = %job.id, runs, "comparison queued");
     let view = from_job(&job)?;
@@ -450,10 +464,11 @@ async fn create_comparison(
 )]
 async fn list_comparisons(
     State(state): State<AppState>,
+    caller: Caller,
     list: List,
 ) -> Result<Json<Page<Comparison>>, ApiError> {
     Ok(Json(
-        super::job_views::job_page(&state, JobKind::Comparison, &list, from_job).await?,
+        super::job_views::job_page(&state, &caller, JobKind::Comparison, &list, from_job).await?,
     ))
 }
 
@@ -468,9 +483,10 @@ async fn list_comparisons(
 )]
 async fn get_comparison(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<Json<Comparison>, ApiError> {
-    Ok(Json(from_job(&find_job(&state, &id).await?)?))
+    Ok(Json(from_job(&find_job(&state, &caller, &id).await?)?))
 }
 
 /// A grid of trajectories of a completed comparison: rows are scenarios,
@@ -487,9 +503,10 @@ async fn get_comparison(
 )]
 async fn comparison_plot(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let job = find_job(&state, &id).await?;
+    let job = find_job(&state, &caller, &id).await?;
     if job.status != JobStatus::Completed {
         return Err(ApiError::conflict(format!(
             "comparison {id} is {}; its picture exists once it has completed",

@@ -3,6 +3,7 @@
 //! `controller_id`.
 
 use axum::extract::{Path, State};
+use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
@@ -10,10 +11,11 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
+use super::auth::Caller;
 use super::error::{ApiError, Json, Problem};
 use super::pagination::{List, ListParams, Page, merged_page};
 use crate::nav::{ControllerConfig, ControllerKind, ControllerSpec};
-use crate::store::{ControllerRecord, Store};
+use crate::store::{ControllerRecord, Removal, Store};
 
 /// A controller: a kind, its complete parameters, and where it came from.
 #[derive(Debug, Clone, Serialize, ToSchema)]
@@ -56,7 +58,7 @@ pub enum Builtin {
 pub(super) fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(list_controllers))
-        .routes(routes!(get_controller))
+        .routes(routes!(get_controller, delete_controller))
 }
 
 fn builtin(kind: ControllerKind) -> Controller {
@@ -85,15 +87,26 @@ fn from_record(r: ControllerRecord) -> Result<Controller, ApiError> {
     })
 }
 
+/// The stored controller with this id that `caller` may see.
+async fn stored(store: &Store, caller: &Caller, id: &str) -> Result<Option<Controller>, ApiError> {
+    store
+        .get_controller(id)
+        .await?
+        .filter(|r| caller.may_see(&r.owner))
+        .map(from_record)
+        .transpose()
+}
+
 /// The controller with this id, built and validated for an episode.
 pub(super) async fn resolve(
     store: &Store,
+    caller: &Caller,
     id: &str,
 ) -> Result<Option<(Controller, ControllerConfig)>, ApiError> {
     let controller = match ControllerKind::from_name(id) {
         Some(kind) => builtin(kind),
-        None => match store.get_controller(id).await? {
-            Some(r) => from_record(r)?,
+        None => match stored(store, caller, id).await? {
+            Some(c) => c,
             None => return Ok(None),
         },
     };
@@ -123,12 +136,14 @@ pub(super) async fn resolve(
 )]
 async fn list_controllers(
     State(state): State<AppState>,
+    caller: Caller,
     list: List,
 ) -> Result<Json<Page<Controller>>, ApiError> {
     let builtins = ControllerKind::ALL.iter().map(|k| builtin(*k)).collect();
     let store = state.store.clone();
+    let sees = caller.sees();
     let page = merged_page(builtins, &list, |req| async move {
-        let page = store.list_controllers(&req).await?;
+        let page = store.list_controllers(sees, &req).await?;
         Ok(crate::store::Page {
             items: page
                 .items
@@ -153,18 +168,48 @@ async fn list_controllers(
 )]
 async fn get_controller(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<Json<Controller>, ApiError> {
     let found = match ControllerKind::from_name(&id) {
         Some(kind) => Some(builtin(kind)),
-        None => state
-            .store
-            .get_controller(&id)
-            .await?
-            .map(from_record)
-            .transpose()?,
+        None => stored(&state.store, &caller, &id).await?,
     };
     found
         .map(Json)
         .ok_or_else(|| ApiError::not_found("controller", &id))
+}
+
+/// Delete a stored controller (an administrator may delete anyone's). 409
+/// while a queued or running job names it, and for a built-in kind. The
+/// tuning job that produced it keeps its result, without `controller_id`.
+#[utoipa::path(
+    delete, path = "/v1/controllers/{id}", tag = "controllers",
+    params(("id" = String, Path, description = "Stored controller id")),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 404, description = "No such controller", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "A built-in kind, or a queued or running job names it", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn delete_controller(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    if ControllerKind::from_name(&id).is_some() {
+        return Err(ApiError::conflict(format!(
+            "{id} is a built-in kind; only stored controllers can be deleted"
+        )));
+    }
+    stored(&state.store, &caller, &id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("controller", &id))?;
+    match state.store.delete_controller(&id).await? {
+        Removal::Removed => Ok(StatusCode::NO_CONTENT),
+        Removal::Missing => Err(ApiError::not_found("controller", &id)),
+        Removal::InUse(job) => Err(ApiError::conflict(format!(
+            "controller {id} is named by job {job}, which is queued or running; delete it once that job has finished"
+        ))),
+    }
 }

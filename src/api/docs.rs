@@ -31,7 +31,14 @@ request bodies must arrive within 30 s by default (408).\n\n\
 A key repeated in a JSON body is a 400 naming its pointer. Every problem carries `instance` (the \
 request path) and `request_id` (the `x-request-id` of the request). Ids are UUIDv7; list cursors are \
 opaque. Completed episodes, their trajectories and plots never change: they carry strong ETags and \
-answer `If-None-Match` with 304. Responses are compressed when the client accepts gzip, br or zstd.",
+answer `If-None-Match` with 304. Responses are compressed when the client accepts gzip, br or zstd.\n\n\
+Authentication: `Authorization: Bearer cds_…` with a key from `culdesac keys create` (scopes \
+`read`: GET; `write`: also POST and DELETE; `admin`: every principal's resources and `/metrics`). \
+While no key exists, a service on loopback runs open and needs none. A key sees only what its \
+principal made (plus the built-ins): another principal's id is a 404. Unknown or revoked keys are \
+401, too small a scope is 403, both with `WWW-Authenticate`. Quotas (queued plus running jobs, \
+episode steps per episode and per day, stored bytes, evaluations per tuning job) and request-rate \
+limits answer 429 with `RateLimit-Policy`, `RateLimit` and, when waiting helps, `Retry-After`.",
         license(name = "MIT OR Apache-2.0"),
     ),
     components(schemas(

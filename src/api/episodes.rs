@@ -13,6 +13,7 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth::Caller;
 use super::error::{ApiError, Json, Problem};
 use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, controllers, scenarios};
@@ -20,7 +21,7 @@ use crate::jobs::{EpisodePayload, EpisodeResult};
 use crate::nav::ControllerSpec;
 use crate::scenario::ScenarioSpec;
 use crate::sim::{DEFAULT_MAX_STEPS, MAX_STEPS, Metrics, Outcome};
-use crate::store::{JobKind, JobRecord};
+use crate::store::{Admission, Admitted, JobKind, JobRecord};
 use crate::validation::{FieldError, ValidationErrors};
 
 /// A request to simulate one episode. Give `scenario` or `scenario_id`, and
@@ -104,7 +105,7 @@ pub struct Episode {
 pub(super) fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(create_episode, list_episodes))
-        .routes(routes!(get_episode))
+        .routes(routes!(get_episode, delete_episode))
         .routes(routes!(cancel_episode))
 }
 
@@ -141,9 +142,14 @@ pub(super) fn from_job(job: &JobRecord) -> Result<Episode, ApiError> {
     })
 }
 
-/// The episode job with this id (404 for any other job or none).
-pub(super) async fn find_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
-    super::job_views::find_job_of(state, JobKind::Episode, "episode", id).await
+/// The episode job with this id that `caller` may see (404 for any other
+/// job, another principal's, or none).
+pub(super) async fn find_job(
+    state: &AppState,
+    caller: &Caller,
+    id: &str,
+) -> Result<JobRecord, ApiError> {
+    super::job_views::find_job_of(state, caller, JobKind::Episode, "episode", id).await
 }
 
 fn either_or<'a, T>(
@@ -183,6 +189,7 @@ fn either_or<'a, T>(
 )]
 async fn create_episode(
     State(state): State<AppState>,
+    caller: Caller,
     Json(request): Json<EpisodeRequest>,
 ) -> Result<impl IntoResponse, ApiError> {
     either_or(
@@ -204,6 +211,18 @@ async fn create_episode(
             format!("max_steps must be between 1 and {MAX_STEPS}, got {max_steps}"),
         )));
     }
+    let per_episode = state.limits.quotas.steps_per_episode;
+    if caller.quotas(&state.limits).is_some() && max_steps > per_episode {
+        return Err(super::job_views::quota_error(
+            "steps_per_episode",
+            per_episode,
+            0,
+            None,
+            format!(
+                "this key may ask for at most {per_episode} steps per episode; lower max_steps"
+            ),
+        ));
+    }
     let scenario = match (request.scenario, &request.scenario_id) {
         (Some(spec), _) => {
             spec.build()
@@ -211,7 +230,7 @@ async fn create_episode(
             spec
         }
         (None, Some(id)) => {
-            scenarios::find(&state.store, id)
+            scenarios::find(&state.store, &caller, id)
                 .await?
                 .ok_or_else(|| ApiError::unknown_reference("scenario", id, "/scenario_id"))?
                 .spec
@@ -228,7 +247,7 @@ async fn create_episode(
             .build()
             .map_err(|e| ApiError::invalid(e.under("/controller")))?
             .to_spec(),
-        (None, Some(id)) => controllers::resolve(&state.store, id)
+        (None, Some(id)) => controllers::resolve(&state.store, &caller, id)
             .await?
             .ok_or_else(|| ApiError::unknown_reference("controller", id, "/controller_id"))?
             .1
@@ -245,13 +264,28 @@ async fn create_episode(
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;
-    let job = state
+    let admission = Admission {
+        capacity: limits.episode_queue,
+        owner: &caller.owner,
+        owner_quotas: caller.quotas(limits),
+        server_quotas: &limits.quotas.server,
+        steps: max_steps,
+    };
+    let job = match state
         .store
-        .enqueue_bounded(JobKind::Episode, &payload, limits.episode_queue)
+        .admit(JobKind::Episode, &payload, &admission)
         .await?
-        .ok_or_else(|| {
-            ApiError::queue_full("episode", limits.episode_queue, limits.retry_after_secs)
-        })?;
+    {
+        Admitted::Job(job) => *job,
+        refused => {
+            return Err(super::job_views::refused(
+                &state,
+                "episode",
+                limits.episode_queue,
+                refused,
+            ));
+        }
+    };
     state.hub.notify_queued();
     tracing::info!(job_id = %job.id, "episode queued");
     let episode = from_job(&job)?;
@@ -282,10 +316,11 @@ pub(super) fn location(path: &str) -> Result<HeaderMap, ApiError> {
 )]
 async fn list_episodes(
     State(state): State<AppState>,
+    caller: Caller,
     list: List,
 ) -> Result<Json<Page<Episode>>, ApiError> {
     Ok(Json(
-        super::job_views::job_page(&state, JobKind::Episode, &list, from_job).await?,
+        super::job_views::job_page(&state, &caller, JobKind::Episode, &list, from_job).await?,
     ))
 }
 
@@ -316,6 +351,7 @@ async fn list_episodes(
 )]
 async fn get_episode(
     State(state): State<AppState>,
+    caller: Caller,
     axum::Extension(reads): axum::Extension<std::sync::Arc<super::cache::ReadCache>>,
     Path(id): Path<String>,
     headers: HeaderMap,
@@ -323,10 +359,13 @@ async fn get_episode(
     use super::cache::{self, Cached, Kind};
     const JSON: &str = "application/json";
     const VARY: &str = "Accept-Encoding";
-    if let Some(hit) = reads.get(Kind::Episode, &id) {
+    if let Some(hit) = reads
+        .get(Kind::Episode, &id)
+        .filter(|hit| caller.may_see(&hit.owner))
+    {
         return Ok(cache::respond(hit, &headers, JSON, VARY));
     }
-    let job = find_job(&state, &id).await?;
+    let job = find_job(&state, &caller, &id).await?;
     let body = serde_json::to_vec(&from_job(&job)?).map_err(ApiError::internal)?;
     let body = axum::body::Bytes::from(body);
     let Some(completion) = cache::completion(&job) else {
@@ -341,6 +380,7 @@ async fn get_episode(
         body,
         etag,
         completion,
+        owner: job.owner.clone(),
     };
     reads.insert(Kind::Episode, &id, hit.clone());
     Ok(cache::respond(hit, &headers, JSON, VARY))
@@ -358,8 +398,30 @@ async fn get_episode(
 )]
 async fn cancel_episode(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let job = super::job_views::cancel_job_of(&state, JobKind::Episode, "episode", &id).await?;
+    let job =
+        super::job_views::cancel_job_of(&state, &caller, JobKind::Episode, "episode", &id).await?;
     Ok((StatusCode::ACCEPTED, Json(from_job(&job)?)))
+}
+
+/// Delete a finished episode with its trajectory (an administrator may
+/// delete anyone's). A queued or running episode is 409: cancel it first.
+#[utoipa::path(
+    delete, path = "/v1/episodes/{id}", tag = "episodes",
+    params(("id" = String, Path, description = "Episode id")),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Still queued or running", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn delete_episode(
+    State(state): State<AppState>,
+    caller: Caller,
+    axum::Extension(reads): axum::Extension<std::sync::Arc<super::cache::ReadCache>>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    super::job_views::delete_job_of(&state, &caller, &reads, JobKind::Episode, "episode", &id).await
 }

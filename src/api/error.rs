@@ -95,6 +95,8 @@ pub struct ApiError {
     errors: Vec<FieldProblem>,
     retry_after_secs: Option<u64>,
     close_connection: bool,
+    /// `WWW-Authenticate`, `RateLimit-Policy`, `RateLimit`.
+    headers: Vec<(header::HeaderName, HeaderValue)>,
 }
 
 impl ApiError {
@@ -106,7 +108,52 @@ impl ApiError {
             errors: Vec::new(),
             retry_after_secs: None,
             close_connection: false,
+            headers: Vec::new(),
         }
+    }
+
+    fn with_header(mut self, name: header::HeaderName, value: String) -> Self {
+        // Values are built from our own ASCII text; a failure drops the header.
+        if let Ok(value) = HeaderValue::from_str(&value) {
+            self.headers.push((name, value));
+        }
+        self
+    }
+
+    /// 401 with `WWW-Authenticate`: no key where one is needed, or a key
+    /// that is unknown or revoked (`error = "invalid_token"`, RFC 6750).
+    pub fn unauthorized(detail: impl Into<String>, error: Option<&str>) -> Self {
+        let challenge = match error {
+            Some(error) => format!("Bearer realm=\"culdesac\", error=\"{error}\""),
+            None => "Bearer realm=\"culdesac\"".to_owned(),
+        };
+        Self::new(StatusCode::UNAUTHORIZED, "unauthorized", detail)
+            .with_header(header::WWW_AUTHENTICATE, challenge)
+    }
+
+    /// 403 with `WWW-Authenticate` naming the scope the request needs.
+    pub fn forbidden(detail: impl Into<String>, scope: &str) -> Self {
+        Self::new(StatusCode::FORBIDDEN, "forbidden", detail).with_header(
+            header::WWW_AUTHENTICATE,
+            format!("Bearer realm=\"culdesac\", error=\"insufficient_scope\", scope=\"{scope}\""),
+        )
+    }
+
+    /// 429: a quota or a request-rate limit. `policy` and `limit` are the
+    /// IETF `RateLimit-Policy` and `RateLimit` field values; `retry_after`
+    /// is set when waiting alone will help.
+    pub fn too_many(
+        slug: &'static str,
+        detail: impl Into<String>,
+        policy: String,
+        limit: String,
+        retry_after: Option<u64>,
+    ) -> Self {
+        let mut e = Self::new(StatusCode::TOO_MANY_REQUESTS, slug, detail)
+            .with_header(header::HeaderName::from_static("ratelimit-policy"), policy)
+            .with_header(header::HeaderName::from_static("ratelimit"), limit);
+        e.retry_after_secs = retry_after;
+        e
     }
 
     /// 400: the body is not JSON, or a parameter is malformed.
@@ -444,6 +491,9 @@ impl IntoResponse for ApiError {
         }
         if self.close_connection {
             headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+        }
+        for (name, value) in self.headers {
+            headers.insert(name, value);
         }
         response
     }

@@ -437,6 +437,7 @@ fn convert(
 )]
 async fn import_scenarios(
     State(state): State<AppState>,
+    caller: super::auth::Caller,
     Json(request): Json<ImportRequest>,
 ) -> Result<impl IntoResponse, ApiError> {
     let store = request.store.unwrap_or(true);
@@ -449,7 +450,11 @@ async fn import_scenarios(
             .map(|s| Ok((s.name.clone(), serde_json::to_value(s)?)))
             .collect::<Result<Vec<_>, serde_json::Error>>()
             .map_err(ApiError::internal)?;
-        let records = state.store.insert_scenarios(&documents).await?;
+        super::scenarios::check_storage(&state, &caller).await?;
+        let records = state
+            .store
+            .insert_scenarios(&caller.owner, &documents)
+            .await?;
         tracing::info!(
             scenarios = records.len(),
             skipped = skipped.len(),

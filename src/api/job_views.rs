@@ -6,32 +6,38 @@
 //! handlers, because each carries its own OpenAPI annotations.
 
 use super::AppState;
+use super::auth::Caller;
 use super::error::ApiError;
 use super::pagination::{List, Page, stored_page};
-use crate::store::{JobKind, JobRecord};
+use crate::store::{JobKind, JobRecord, Removal};
 
-/// The job of `kind` with this id; a 404 naming `noun` for any other job or none.
+/// The job of `kind` with this id that `caller` may see; a 404 naming `noun`
+/// for any other job, another principal's, or none.
 pub(super) async fn find_job_of(
     state: &AppState,
+    caller: &Caller,
     kind: JobKind,
     noun: &str,
     id: &str,
 ) -> Result<JobRecord, ApiError> {
     match state.store.get_job(id).await? {
-        Some(job) if job.kind == kind => Ok(job),
+        Some(job) if job.kind == kind && caller.may_see(&job.owner) => Ok(job),
         _ => Err(ApiError::not_found(noun, id)),
     }
 }
 
-/// One page of the jobs of `kind`, newest first, each through `view`.
+/// One page of the jobs of `kind` that `caller` sees, newest first, each
+/// through `view`.
 pub(super) async fn job_page<T>(
     state: &AppState,
+    caller: &Caller,
     kind: JobKind,
     list: &List,
     view: fn(&JobRecord) -> Result<T, ApiError>,
 ) -> Result<Page<T>, ApiError> {
+    let sees = caller.sees();
     let page = stored_page(list, |req| async move {
-        state.store.list_jobs(Some(kind), &req).await
+        state.store.list_jobs(Some(kind), sees, &req).await
     })
     .await?;
     Ok(Page {
@@ -44,14 +50,110 @@ pub(super) async fn job_page<T>(
 /// once, a running one at its next safe point) and returns the job as it is now.
 pub(super) async fn cancel_job_of(
     state: &AppState,
+    caller: &Caller,
     kind: JobKind,
     noun: &str,
     id: &str,
 ) -> Result<JobRecord, ApiError> {
-    find_job_of(state, kind, noun, id).await?;
+    find_job_of(state, caller, kind, noun, id).await?;
     state.store.request_cancel(id).await?;
     state.hub.notify_cancel(id);
-    find_job_of(state, kind, noun, id).await
+    find_job_of(state, caller, kind, noun, id).await
+}
+
+/// Deletes a finished job of `kind` that `caller` may see: 204, 404 as for
+/// an unknown id, 409 while it is queued or running. Its cached answers go
+/// with it.
+pub(super) async fn delete_job_of(
+    state: &AppState,
+    caller: &Caller,
+    reads: &super::cache::ReadCache,
+    kind: JobKind,
+    noun: &str,
+    id: &str,
+) -> Result<axum::http::StatusCode, ApiError> {
+    find_job_of(state, caller, kind, noun, id).await?;
+    match state.store.delete_job(kind, id).await? {
+        Removal::Removed => {
+            reads.evict(id);
+            tracing::info!(job_id = %id, "{noun} deleted");
+            Ok(axum::http::StatusCode::NO_CONTENT)
+        }
+        Removal::Missing => Err(ApiError::not_found(noun, id)),
+        Removal::InUse(_) => Err(ApiError::conflict(format!(
+            "{noun} {id} is still queued or running; cancel it first, then delete it"
+        ))),
+    }
+}
+
+/// Answers a refused admission: 503 for a full queue, 429 for a quota.
+pub(super) fn refused(
+    state: &AppState,
+    kind_noun: &str,
+    capacity: u64,
+    refusal: crate::store::Admitted,
+) -> ApiError {
+    use crate::store::{Admitted, Quota, QuotaScope};
+    match refusal {
+        Admitted::Job(job) => ApiError::internal(format!("job {} was admitted", job.id)),
+        Admitted::QueueFull => {
+            ApiError::queue_full(kind_noun, capacity, state.limits.retry_after_secs)
+        }
+        Admitted::OverQuota(r) => {
+            let whose = match r.scope {
+                QuotaScope::Owner => "this key's",
+                QuotaScope::Server => "the server's",
+            };
+            let name = match r.scope {
+                QuotaScope::Owner => r.quota.as_str().to_owned(),
+                QuotaScope::Server => format!("server_{}", r.quota.as_str()),
+            };
+            let detail = match r.quota {
+                Quota::ActiveJobs => format!(
+                    "{whose} quota of {} queued or running jobs is reached; retry when one finishes",
+                    r.limit
+                ),
+                Quota::StepsPerDay => format!(
+                    "{whose} quota of {} episode steps per 24 hours would be exceeded ({} with this request)",
+                    r.limit, r.used
+                ),
+                Quota::StoredBytes => format!(
+                    "{whose} quota of {} stored bytes is reached ({} stored); delete episodes or scenarios to make room",
+                    r.limit, r.used
+                ),
+            };
+            quota_error(
+                &name,
+                r.limit,
+                r.limit.saturating_sub(r.used),
+                r.retry_after_s,
+                detail,
+            )
+        }
+    }
+}
+
+/// A 429 for the quota `name` of `limit`, with `remaining` left.
+pub(super) fn quota_error(
+    name: &str,
+    limit: u64,
+    remaining: u64,
+    retry_after_s: Option<u64>,
+    detail: String,
+) -> ApiError {
+    // METRICS-TODO(quota)
+    let window = match name.trim_start_matches("server_") {
+        "steps_per_day" => ";w=86400",
+        _ => "",
+    };
+    let reset = retry_after_s.map(|t| format!(";t={t}")).unwrap_or_default();
+    ApiError::too_many(
+        "quota-exceeded",
+        detail,
+        format!("\"{name}\";q={limit}{window}"),
+        format!("\"{name}\";r={remaining}{reset}"),
+        retry_after_s,
+    )
 }
 
 /// The `Last-Event-ID` a reconnecting SSE client sent, if it is a number.

@@ -50,6 +50,7 @@
 //! the server's cursor format changes, and any other string is a 400 naming
 //! `cursor`.
 
+mod auth;
 mod cache;
 mod comparisons;
 mod controllers;
@@ -60,11 +61,13 @@ mod health;
 mod import;
 mod job_views;
 mod pagination;
+mod rate;
 mod refine;
 mod scenarios;
 mod trajectory;
 mod tuning;
 
+pub use auth::{Caller, RateBuckets};
 pub use docs::{openapi, openapi_json};
 pub use error::{
     ApiError, BodyReadTimeout, DEFAULT_BODY_READ_TIMEOUT, FieldProblem, Json, MAX_BODY_BYTES,
@@ -111,6 +114,8 @@ pub struct AppState {
     pub shutdown: CancellationToken,
     /// Whether the worker loops run.
     pub workers_ready: Arc<AtomicBool>,
+    /// The request-rate buckets (see `auth`).
+    pub rate: Arc<RateBuckets>,
 }
 
 /// A job's status on the wire.
@@ -158,24 +163,51 @@ fn api_routes() -> OpenApiRouter<AppState> {
 
 /// Declares the answers that the layers and the JSON extractor give on every
 /// operation of a kind, so no handler can forget them: 408 on operations with
-/// a request body (the body read timeout), and 400 on operations with a
-/// `cursor` parameter. Responses a handler declares itself are kept.
+/// a request body (the body read timeout), 400 on operations with a `cursor`
+/// parameter, and on every authenticated operation (`/v1/…`, `/metrics`) the
+/// bearer security scheme (optional: a service with no key runs open) with
+/// 401, 403 and 429. Responses a handler declares itself are kept.
 fn declare_common_responses(doc: &mut utoipa::openapi::OpenApi) {
-    use utoipa::openapi::{ContentBuilder, Ref, RefOr, ResponseBuilder};
-    let problem = |description: &str| {
-        RefOr::T(
-            ResponseBuilder::new()
-                .description(description)
-                .content(
-                    PROBLEM_JSON,
-                    ContentBuilder::new()
-                        .schema(Some(Ref::from_schema_name("Problem")))
-                        .build(),
-                )
-                .build(),
-        )
+    use utoipa::openapi::security::{
+        HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme,
     };
-    for item in doc.paths.paths.values_mut() {
+    use utoipa::openapi::{
+        ContentBuilder, HeaderBuilder, ObjectBuilder, Ref, RefOr, ResponseBuilder, Type,
+    };
+    let problem = |description: &str, headers: &[(&str, &str)]| {
+        let mut response = ResponseBuilder::new().description(description).content(
+            PROBLEM_JSON,
+            ContentBuilder::new()
+                .schema(Some(Ref::from_schema_name("Problem")))
+                .build(),
+        );
+        for (name, about) in headers {
+            let schema = ObjectBuilder::new().schema_type(Type::String);
+            response = response.header(
+                *name,
+                HeaderBuilder::new()
+                    .schema(Some(schema))
+                    .description(Some(*about))
+                    .build(),
+            );
+        }
+        RefOr::T(response.build())
+    };
+    let components = doc.components.get_or_insert_with(Default::default);
+    components.security_schemes.insert(
+        "bearer".to_owned(),
+        RefOr::T(SecurityScheme::Http(
+            HttpBuilder::new()
+                .scheme(HttpAuthScheme::Bearer)
+                .bearer_format("cds_<43 characters>")
+                .description(Some(
+                    "An API key from `culdesac keys create`; optional while no key exists and the service listens on loopback.",
+                ))
+                .build(),
+        )),
+    );
+    for (path, item) in doc.paths.paths.iter_mut() {
+        let authenticated = path.starts_with("/v1/") || path == "/metrics";
         for op in [
             &mut item.get,
             &mut item.put,
@@ -190,7 +222,7 @@ fn declare_common_responses(doc: &mut utoipa::openapi::OpenApi) {
             if op.request_body.is_some() && !responses.contains_key("408") {
                 responses.insert(
                     "408".to_owned(),
-                    problem("The body did not arrive within the body read timeout; the connection is closed"),
+                    problem("The body did not arrive within the body read timeout; the connection is closed", &[]),
                 );
             }
             let pages = op
@@ -199,8 +231,47 @@ fn declare_common_responses(doc: &mut utoipa::openapi::OpenApi) {
                 .flatten()
                 .any(|p| matches!(p, RefOr::T(p) if p.name == "cursor"));
             if pages && !responses.contains_key("400") {
-                responses.insert("400".to_owned(), problem("Bad limit or cursor"));
+                responses.insert("400".to_owned(), problem("Bad limit or cursor", &[]));
             }
+            if !authenticated {
+                continue;
+            }
+            op.security = Some(vec![
+                SecurityRequirement::new("bearer", Vec::<String>::new()),
+                SecurityRequirement::default(),
+            ]);
+            let challenge = [(
+                "WWW-Authenticate",
+                "`Bearer realm=\"culdesac\"`, with `error` and `scope` as in RFC 6750",
+            )];
+            responses.entry("401".to_owned()).or_insert_with(|| {
+                problem(
+                    "No API key where the service needs one, or an unknown or revoked key",
+                    &challenge,
+                )
+            });
+            responses.entry("403".to_owned()).or_insert_with(|| {
+                problem("The key's scope is too small for this request", &challenge)
+            });
+            responses.entry("429".to_owned()).or_insert_with(|| {
+                problem(
+                    "Over a quota or a request-rate limit; nothing was stored",
+                    &[
+                        (
+                            "RateLimit-Policy",
+                            "The policy that refused, e.g. `\"active_jobs\";q=32`",
+                        ),
+                        (
+                            "RateLimit",
+                            "What is left of it, e.g. `\"active_jobs\";r=0;t=2`",
+                        ),
+                        (
+                            "Retry-After",
+                            "Seconds until waiting alone may help (absent when it cannot)",
+                        ),
+                    ],
+                )
+            });
         }
     }
 }
@@ -251,6 +322,10 @@ pub fn router(state: AppState) -> Router {
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(axum::Extension(body_read_timeout))
         .layer(Extension(Arc::new(cache::ReadCache::default())))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::authenticate,
+        ))
         .layer(middleware)
         .with_state(state)
 }

@@ -10,10 +10,11 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
+use super::auth::Caller;
 use super::error::{ApiError, Json, Problem};
 use super::pagination::{List, ListParams, Page, merged_page};
 use crate::scenario::ScenarioSpec;
-use crate::store::{ScenarioRecord, Store};
+use crate::store::{Removal, ScenarioRecord, Store};
 
 /// Where a scenario comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
@@ -43,7 +44,7 @@ pub struct Scenario {
 pub(super) fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(create_scenario, list_scenarios))
-        .routes(routes!(get_scenario))
+        .routes(routes!(get_scenario, delete_scenario))
 }
 
 fn builtin(name: &str) -> Option<Scenario> {
@@ -66,12 +67,40 @@ fn from_record(record: ScenarioRecord) -> Result<Scenario, ApiError> {
     })
 }
 
-/// The scenario with this id: a built-in's name or a stored id.
-pub(super) async fn find(store: &Store, id: &str) -> Result<Option<Scenario>, ApiError> {
+/// The scenario with this id that `caller` may see: a built-in's name or a
+/// stored id (another principal's is `None`, as an unknown id).
+pub(super) async fn find(
+    store: &Store,
+    caller: &Caller,
+    id: &str,
+) -> Result<Option<Scenario>, ApiError> {
     if let Some(s) = builtin(id) {
         return Ok(Some(s));
     }
-    store.get_scenario(id).await?.map(from_record).transpose()
+    store
+        .get_scenario(id)
+        .await?
+        .filter(|r| caller.may_see(&r.owner))
+        .map(from_record)
+        .transpose()
+}
+
+/// 429 when the caller's or the server's stored bytes quota is reached.
+pub(super) async fn check_storage(state: &AppState, caller: &Caller) -> Result<(), ApiError> {
+    let limits = &state.limits;
+    let refusal = state
+        .store
+        .check_storage(&caller.owner, caller.quotas(limits), &limits.quotas.server)
+        .await?;
+    match refusal {
+        None => Ok(()),
+        Some(r) => Err(super::job_views::refused(
+            state,
+            "scenario",
+            0,
+            crate::store::Admitted::OverQuota(r),
+        )),
+    }
 }
 
 /// Store a scenario.
@@ -97,13 +126,15 @@ pub(super) async fn find(store: &Store, id: &str) -> Result<Option<Scenario>, Ap
 )]
 async fn create_scenario(
     State(state): State<AppState>,
+    caller: Caller,
     Json(spec): Json<ScenarioSpec>,
 ) -> Result<impl IntoResponse, ApiError> {
     spec.build().map_err(ApiError::invalid)?;
+    check_storage(&state, &caller).await?;
     let document = serde_json::to_value(&spec).map_err(ApiError::internal)?;
     let record = state
         .store
-        .insert_scenario(spec.name.as_deref(), &document)
+        .insert_scenario(&caller.owner, spec.name.as_deref(), &document)
         .await?;
     let scenario = from_record(record)?;
     let mut headers = HeaderMap::new();
@@ -126,6 +157,7 @@ async fn create_scenario(
 )]
 async fn list_scenarios(
     State(state): State<AppState>,
+    caller: Caller,
     list: List,
 ) -> Result<Json<Page<Scenario>>, ApiError> {
     let builtins = crate::builtin::NAMES
@@ -133,8 +165,9 @@ async fn list_scenarios(
         .filter_map(|n| builtin(n))
         .collect();
     let store = state.store.clone();
+    let sees = caller.sees();
     let page = merged_page(builtins, &list, |req| async move {
-        let page = store.list_scenarios(&req).await?;
+        let page = store.list_scenarios(sees, &req).await?;
         Ok(crate::store::Page {
             items: page
                 .items
@@ -159,10 +192,45 @@ async fn list_scenarios(
 )]
 async fn get_scenario(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<Json<Scenario>, ApiError> {
-    find(&state.store, &id)
+    find(&state.store, &caller, &id)
         .await?
         .map(Json)
         .ok_or_else(|| ApiError::not_found("scenario", &id))
+}
+
+/// Delete a stored scenario (an administrator may delete anyone's). 409
+/// while a queued or running job names it, and for a built-in world.
+/// Episodes that ran on it keep their own copy.
+#[utoipa::path(
+    delete, path = "/v1/scenarios/{id}", tag = "scenarios",
+    params(("id" = String, Path, description = "Stored scenario id")),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 404, description = "No such scenario", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "A built-in world, or a queued or running job names it", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn delete_scenario(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    if builtin(&id).is_some() {
+        return Err(ApiError::conflict(format!(
+            "{id} is a built-in world; only stored scenarios can be deleted"
+        )));
+    }
+    find(&state.store, &caller, &id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("scenario", &id))?;
+    match state.store.delete_scenario(&id).await? {
+        Removal::Removed => Ok(StatusCode::NO_CONTENT),
+        Removal::Missing => Err(ApiError::not_found("scenario", &id)),
+        Removal::InUse(job) => Err(ApiError::conflict(format!(
+            "scenario {id} is named by job {job}, which is queued or running; delete it once that job has finished"
+        ))),
+    }
 }

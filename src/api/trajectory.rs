@@ -36,6 +36,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
+use super::auth::Caller;
 use super::cache::{self, Cached, Kind, ReadCache};
 use super::episodes::{find_job, from_job};
 use super::error::{ApiError, Problem};
@@ -310,6 +311,7 @@ impl Format {
 )]
 async fn get_trajectory(
     State(state): State<AppState>,
+    caller: Caller,
     Extension(reads): Extension<Arc<ReadCache>>,
     Path(id): Path<String>,
     uri: Uri,
@@ -322,10 +324,13 @@ async fn get_trajectory(
         _ => None,
     };
     // A cached episode is completed: no need to read its row.
-    let (status, completion) = match reads.get(Kind::Episode, &id) {
+    let hit = reads
+        .get(Kind::Episode, &id)
+        .filter(|hit| caller.may_see(&hit.owner));
+    let (status, completion) = match hit {
         Some(hit) => (super::Status::Completed, Some(hit.completion)),
         None => {
-            let job = find_job(&state, &id).await?;
+            let job = find_job(&state, &caller, &id).await?;
             (super::Status::from(job.status), cache::completion(&job))
         }
     };
@@ -613,16 +618,21 @@ async fn stream_events(
 )]
 async fn get_plot(
     State(state): State<AppState>,
+    caller: Caller,
     Extension(reads): Extension<Arc<ReadCache>>,
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     const SVG: &str = "image/svg+xml";
     const VARY: &str = "Accept-Encoding";
-    if let Some(hit) = reads.get(Kind::Plot, &id) {
+    if let Some(hit) = reads
+        .get(Kind::Plot, &id)
+        .filter(|hit| caller.may_see(&hit.owner))
+    {
         return Ok(cache::respond(hit, &headers, SVG, VARY));
     }
-    let job = find_job(&state, &id).await?;
+    let job = find_job(&state, &caller, &id).await?;
+    let owner = job.owner.clone();
     let completion = cache::completion(&job);
     let etag = completion
         .as_ref()
@@ -674,6 +684,7 @@ async fn get_plot(
             body,
             etag,
             completion,
+            owner,
         };
         reads.insert(Kind::Plot, &id, hit.clone());
         return Ok(cache::respond(hit, &headers, SVG, VARY));

@@ -20,13 +20,14 @@ use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+use super::auth::Caller;
 use super::episodes::location;
 use super::error::{ApiError, Json, Problem};
 use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, scenarios};
 use crate::jobs::{Hub, TuningPayload};
 use crate::scenario::ScenarioSpec;
-use crate::store::{JobKind, JobRecord, JobStatus};
+use crate::store::{Admission, Admitted, JobKind, JobRecord, JobStatus};
 use crate::tuning::TuningConfig;
 use crate::validation::ValidationErrors;
 
@@ -193,8 +194,8 @@ fn from_job(job: &JobRecord) -> Result<TuningJob, ApiError> {
     })
 }
 
-async fn find_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
-    super::job_views::find_job_of(state, JobKind::Tuning, "tuning job", id).await
+async fn find_job(state: &AppState, caller: &Caller, id: &str) -> Result<JobRecord, ApiError> {
+    super::job_views::find_job_of(state, caller, JobKind::Tuning, "tuning job", id).await
 }
 
 /// Submit a tuning job.
@@ -222,6 +223,7 @@ async fn find_job(state: &AppState, id: &str) -> Result<JobRecord, ApiError> {
 )]
 async fn create_tuning_job(
     State(state): State<AppState>,
+    caller: Caller,
     Json(request): Json<TuningRequest>,
 ) -> Result<impl IntoResponse, ApiError> {
     let scenarios = match (&request.scenarios, &request.scenario_ids) {
@@ -256,9 +258,11 @@ async fn create_tuning_job(
             }
             let mut specs = Vec::with_capacity(ids.len());
             for (i, id) in ids.iter().enumerate() {
-                let found = scenarios::find(&state.store, id).await?.ok_or_else(|| {
-                    ApiError::unknown_reference("scenario", id, &format!("/scenario_ids/{i}"))
-                })?;
+                let found = scenarios::find(&state.store, &caller, id)
+                    .await?
+                    .ok_or_else(|| {
+                        ApiError::unknown_reference("scenario", id, &format!("/scenario_ids/{i}"))
+                    })?;
                 specs.push(found.spec);
             }
             specs
@@ -292,6 +296,19 @@ async fn create_tuning_job(
             )
         })
         .map_err(ApiError::invalid)?;
+    let evaluations = config.episodes(scenarios.len());
+    let per_job = state.limits.quotas.evaluations_per_job;
+    if caller.quotas(&state.limits).is_some() && evaluations > per_job {
+        return Err(super::job_views::quota_error(
+            "evaluations_per_job",
+            per_job,
+            0,
+            None,
+            format!(
+                "this key may run at most {per_job} evaluations per tuning job, and population × generations × scenarios × seeds = {evaluations}"
+            ),
+        ));
+    }
     let payload = TuningPayload {
         scenarios,
         scenario_ids: request.scenario_ids.clone(),
@@ -299,13 +316,28 @@ async fn create_tuning_job(
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;
-    let job = state
+    let admission = Admission {
+        capacity: limits.tuning_queue,
+        owner: &caller.owner,
+        owner_quotas: caller.quotas(limits),
+        server_quotas: &limits.quotas.server,
+        steps: 0,
+    };
+    let job = match state
         .store
-        .enqueue_bounded(JobKind::Tuning, &payload, limits.tuning_queue)
+        .admit(JobKind::Tuning, &payload, &admission)
         .await?
-        .ok_or_else(|| {
-            ApiError::queue_full("tuning", limits.tuning_queue, limits.retry_after_secs)
-        })?;
+    {
+        Admitted::Job(job) => *job,
+        refused => {
+            return Err(super::job_views::refused(
+                &state,
+                "tuning",
+                limits.tuning_queue,
+                refused,
+            ));
+        }
+    };
     state.hub.notify_queued();
     tracing::info!(job_id = %job.id, "tuning job queued");
     let view = from_job(&job)?;
@@ -327,10 +359,11 @@ async fn create_tuning_job(
 )]
 async fn list_tuning_jobs(
     State(state): State<AppState>,
+    caller: Caller,
     list: List,
 ) -> Result<Json<Page<TuningJob>>, ApiError> {
     Ok(Json(
-        super::job_views::job_page(&state, JobKind::Tuning, &list, from_job).await?,
+        super::job_views::job_page(&state, &caller, JobKind::Tuning, &list, from_job).await?,
     ))
 }
 
@@ -345,9 +378,10 @@ async fn list_tuning_jobs(
 )]
 async fn get_tuning_job(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<Json<TuningJob>, ApiError> {
-    Ok(Json(from_job(&find_job(&state, &id).await?)?))
+    Ok(Json(from_job(&find_job(&state, &caller, &id).await?)?))
 }
 
 /// Cancel a tuning job: a queued one at once, a running one at its next
@@ -363,9 +397,11 @@ async fn get_tuning_job(
 )]
 async fn cancel_tuning_job(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
-    let job = super::job_views::cancel_job_of(&state, JobKind::Tuning, "tuning job", &id).await?;
+    let job = super::job_views::cancel_job_of(&state, &caller, JobKind::Tuning, "tuning job", &id)
+        .await?;
     Ok((StatusCode::ACCEPTED, Json(from_job(&job)?)))
 }
 
@@ -398,10 +434,11 @@ async fn cancel_tuning_job(
 )]
 async fn tuning_events(
     State(state): State<AppState>,
+    caller: Caller,
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
-    find_job(&state, &id).await?;
+    find_job(&state, &caller, &id).await?;
     let after = super::job_views::last_event_id::<i64>(&headers);
     let (tx, rx) = mpsc::channel(64);
     tokio::spawn(stream_events(state, id, after, tx));

@@ -4,6 +4,7 @@
 mod compare;
 mod healthcheck;
 mod import;
+mod keys;
 mod openapi;
 mod run;
 mod serve;
@@ -41,6 +42,8 @@ enum Command {
     Healthcheck(healthcheck::HealthcheckArgs),
     /// Import a benchmark map (text, Moving AI, ROS, BARN) as scenario JSON on stdout.
     Import(import::ImportArgs),
+    /// Manage API keys: create (prints the token once), list, revoke.
+    Keys(keys::KeysArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -58,6 +61,7 @@ pub fn main() -> ExitCode {
         Command::Openapi => openapi::openapi(),
         Command::Healthcheck(args) => healthcheck::healthcheck(args),
         Command::Import(args) => import::import(args),
+        Command::Keys(args) => keys::keys(args),
     };
     match result {
         Ok(code) => code,

@@ -12,7 +12,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Args;
 use culdesac::app::Service;
-use culdesac::config::{Limits, ServiceConfig};
+use culdesac::config::{Limits, QuotaLimits, RateLimits, ServiceConfig};
+use culdesac::store::Quotas;
 use tracing_subscriber::EnvFilter;
 
 #[derive(Debug, Args)]
@@ -52,6 +53,60 @@ pub struct ServeArgs {
     #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS", default_value_t = 30_000,
           value_parser = clap::value_parser!(u64).range(100..60_000))]
     body_read_timeout_ms: u64,
+    /// Serve requests without an API key: when no key exists, also on a
+    /// non-loopback address (open: every client is an administrator); when
+    /// keys exist, as the anonymous principal (write scope, its own
+    /// resources). Without it, a non-loopback address needs a key to start.
+    #[arg(long, env = "CULDESAC_ALLOW_ANONYMOUS")]
+    allow_anonymous: bool,
+    /// Per key: queued plus running jobs (0: unlimited).
+    #[arg(long, env = "CULDESAC_QUOTA_ACTIVE_JOBS", default_value_t = culdesac::config::DEFAULT_KEY_ACTIVE_JOBS)]
+    quota_active_jobs: u64,
+    /// Per key: episode steps per rolling 24 hours (0: unlimited).
+    #[arg(long, env = "CULDESAC_QUOTA_STEPS_PER_DAY", default_value_t = culdesac::config::DEFAULT_KEY_STEPS_PER_DAY)]
+    quota_steps_per_day: u64,
+    /// Per key: bytes of trajectories and scenarios stored (0: unlimited).
+    #[arg(long, env = "CULDESAC_QUOTA_STORED_BYTES", default_value_t = culdesac::config::DEFAULT_KEY_STORED_BYTES)]
+    quota_stored_bytes: u64,
+    /// Per key: the largest `max_steps` of one episode, 1 to 1 000 000.
+    #[arg(long, env = "CULDESAC_QUOTA_STEPS_PER_EPISODE", default_value_t = culdesac::sim::MAX_STEPS,
+          value_parser = clap::value_parser!(u64).range(1..=culdesac::sim::MAX_STEPS))]
+    quota_steps_per_episode: u64,
+    /// Per key: evaluations (population × generations × scenarios × seeds) of one tuning job.
+    #[arg(long, env = "CULDESAC_QUOTA_EVALUATIONS_PER_JOB", default_value_t = culdesac::config::DEFAULT_KEY_EVALUATIONS_PER_JOB,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    quota_evaluations_per_job: u64,
+    /// Whole server: episode steps per rolling 24 hours (0: unlimited).
+    #[arg(long, env = "CULDESAC_SERVER_STEPS_PER_DAY", default_value_t = 0)]
+    server_steps_per_day: u64,
+    /// Whole server: bytes of trajectories and scenarios stored (0: unlimited).
+    #[arg(long, env = "CULDESAC_SERVER_STORED_BYTES", default_value_t = 0)]
+    server_stored_bytes: u64,
+    /// Requests per second of each key (0: unlimited).
+    #[arg(long, env = "CULDESAC_RATE_LIMIT_PER_KEY", default_value_t = culdesac::config::DEFAULT_RATE_PER_KEY)]
+    rate_limit_per_key: f64,
+    /// Requests per second of each client address (0: unlimited); loopback
+    /// clients are exempt unless --rate-limit-loopback.
+    #[arg(long, env = "CULDESAC_RATE_LIMIT_PER_ADDRESS", default_value_t = culdesac::config::DEFAULT_RATE_PER_ADDRESS)]
+    rate_limit_per_address: f64,
+    /// Requests a key or address may send at once after a pause.
+    #[arg(long, env = "CULDESAC_RATE_LIMIT_BURST", default_value_t = culdesac::config::DEFAULT_RATE_BURST,
+          value_parser = clap::value_parser!(u32).range(1..))]
+    rate_limit_burst: u32,
+    /// Apply the per-address limit to loopback clients too (off by default:
+    /// behind a reverse proxy on the same host, all clients are loopback).
+    #[arg(long, env = "CULDESAC_RATE_LIMIT_LOOPBACK")]
+    rate_limit_loopback: bool,
+}
+
+/// `0` is unlimited.
+fn limit(n: u64) -> Option<u64> {
+    (n > 0).then_some(n)
+}
+
+/// `0` (or anything not positive and finite) is unlimited.
+fn rate(per_second: f64) -> Option<f64> {
+    (per_second.is_finite() && per_second > 0.0).then_some(per_second)
 }
 
 fn init_tracing() {
@@ -106,6 +161,27 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
             comparison_queue: args.comparison_queue,
             lease: Duration::from_millis(args.lease_ms.max(100)),
             body_read_timeout: Duration::from_millis(args.body_read_timeout_ms),
+            allow_anonymous: args.allow_anonymous,
+            quotas: QuotaLimits {
+                per_key: Quotas {
+                    active_jobs: limit(args.quota_active_jobs),
+                    steps_per_day: limit(args.quota_steps_per_day),
+                    stored_bytes: limit(args.quota_stored_bytes),
+                },
+                server: Quotas {
+                    active_jobs: None,
+                    steps_per_day: limit(args.server_steps_per_day),
+                    stored_bytes: limit(args.server_stored_bytes),
+                },
+                steps_per_episode: args.quota_steps_per_episode,
+                evaluations_per_job: args.quota_evaluations_per_job,
+            },
+            rate: RateLimits {
+                per_key: rate(args.rate_limit_per_key),
+                per_address: rate(args.rate_limit_per_address),
+                burst: args.rate_limit_burst,
+                exempt_loopback: !args.rate_limit_loopback,
+            },
             ..defaults
         },
     };

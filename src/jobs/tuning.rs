@@ -212,6 +212,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         kind: "genetic_fuzzy".to_owned(),
         params,
         source: json!({ "tuning_job": id }),
+        owner: job.record.owner.clone(),
     };
     match worker
         .store

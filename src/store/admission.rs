@@ -1,32 +1,242 @@
 //! What the service needs beyond the plain queue: admission control that
 //! cannot overshoot, and handing a job back on a graceful shutdown.
 //!
-//! * [`Store::enqueue_bounded`] counts the active jobs of a kind and inserts
-//!   in one `BEGIN IMMEDIATE` transaction, so concurrent requests can never
-//!   push the queue past its documented capacity (a count followed by a
-//!   separate insert could).
+//! * [`Store::admit`] checks the queue's capacity and the caller's quotas and
+//!   inserts in one `BEGIN IMMEDIATE` transaction, so concurrent requests can
+//!   never push the queue or a quota past its documented limit (a count
+//!   followed by a separate insert could), and a refused request writes
+//!   nothing.
 //! * [`Store::release`] puts a running job back in the queue at once, keeping
 //!   its checkpoint, when its worker stops for a shutdown rather than a
 //!   failure. Waiting for the lease to expire would also work (the reaper
 //!   requeues it), but would delay the restart's resume by a lease. The
 //!   release gives the attempt back (`max_attempts + 1`), so planned restarts
 //!   never exhaust a job's retries.
+//!
+//! # How usage is counted
+//!
+//! * **Active jobs**: the owner's queued plus running jobs of every kind.
+//! * **Steps per day**: over the last 24 hours (by submission time), the
+//!   owner's episodes count their `max_steps` while queued or running (a
+//!   reservation: they may use all of it), the steps they simulated once
+//!   completed, and the samples they stored once failed or cancelled (close
+//!   to the steps simulated before they stopped). Tuning jobs are bounded by
+//!   evaluations per job instead, comparisons by their run limit.
+//! * **Stored bytes**: the owner's trajectory chunks plus scenario documents.
+//!   Admission refuses once usage has reached the quota; an episode admitted
+//!   just below it can go over by its own trajectory, which the server's
+//!   stored-samples cap bounds.
 
 use serde_json::Value;
+use sqlx::SqliteConnection;
 
 use super::jobs::{self, JobKind, JobRecord};
 use super::lease::LeaseToken;
-use super::{Store, StoreError, clock};
+use super::{Owner, Sees, Store, StoreError, clock};
+
+/// One set of quotas; `None` is unlimited.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Quotas {
+    /// Queued plus running jobs, of every kind.
+    pub active_jobs: Option<u64>,
+    /// Episode steps per rolling 24 hours.
+    pub steps_per_day: Option<u64>,
+    /// Bytes of trajectories and scenario documents stored.
+    pub stored_bytes: Option<u64>,
+}
+
+/// What one request asks of admission.
+#[derive(Clone, Debug)]
+pub struct Admission<'a> {
+    /// Queued plus running jobs of this kind the server takes (beyond: 503).
+    pub capacity: u64,
+    /// Who submits it.
+    pub owner: &'a Owner,
+    /// The owner's quotas; `None` when the caller has none (the open,
+    /// single-user mode).
+    pub owner_quotas: Option<&'a Quotas>,
+    /// The server's quotas, over every owner.
+    pub server_quotas: &'a Quotas,
+    /// Steps the job may simulate, counted against steps per day (an
+    /// episode's `max_steps`; 0 for other kinds).
+    pub steps: u64,
+}
+
+/// The answer of [`Store::admit`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum Admitted {
+    /// Queued.
+    Job(Box<JobRecord>),
+    /// The queue of this kind is at its capacity.
+    QueueFull,
+    /// A quota would be exceeded.
+    OverQuota(QuotaRefusal),
+}
+
+/// Which quota refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quota {
+    /// Queued plus running jobs.
+    ActiveJobs,
+    /// Episode steps per 24 hours.
+    StepsPerDay,
+    /// Stored bytes.
+    StoredBytes,
+}
+
+impl Quota {
+    /// Its name in problems, metrics and `RateLimit` headers.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Quota::ActiveJobs => "active_jobs",
+            Quota::StepsPerDay => "steps_per_day",
+            Quota::StoredBytes => "stored_bytes",
+        }
+    }
+}
+
+/// Whose quota refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QuotaScope {
+    /// The caller's principal.
+    Owner,
+    /// The whole server.
+    Server,
+}
+
+/// Why a request was refused.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct QuotaRefusal {
+    /// The quota.
+    pub quota: Quota,
+    /// The caller's or the server's.
+    pub scope: QuotaScope,
+    /// Its limit.
+    pub limit: u64,
+    /// The usage it was checked against (with the request, for steps).
+    pub used: u64,
+    /// When usage will next fall, seconds, if time alone frees it.
+    pub retry_after_s: Option<u64>,
+}
+
+/// Usage against each quota.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Usage {
+    /// Queued plus running jobs.
+    pub active_jobs: u64,
+    /// Episode steps over the last 24 hours.
+    pub steps_today: u64,
+    /// Stored bytes.
+    pub stored_bytes: u64,
+}
+
+const DAY: time::Duration = time::Duration::DAY;
+
+async fn active_jobs(conn: &mut SqliteConnection, sees: Sees<'_>) -> Result<u64, StoreError> {
+    let n: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM jobs WHERE ($1 = 1 OR owner IS $2)
+         AND status IN ('queued', 'running')",
+    )
+    .bind(sees.all())
+    .bind(sees.owner())
+    .fetch_one(conn)
+    .await?;
+    Ok(u64::try_from(n).unwrap_or(0))
+}
+
+/// Steps over the 24 hours before `now`, and the oldest counted episode's
+/// submission time.
+async fn steps_today(
+    conn: &mut SqliteConnection,
+    sees: Sees<'_>,
+    now: time::OffsetDateTime,
+) -> Result<(u64, Option<String>), StoreError> {
+    let (steps, oldest): (i64, Option<String>) = sqlx::query_as(
+        "SELECT COALESCE(SUM(CASE
+                    WHEN j.status IN ('queued', 'running') THEN json_extract(j.payload, '$.max_steps')
+                    WHEN j.status = 'completed' THEN COALESCE(json_extract(j.result, '$.metrics.steps'), 0)
+                    ELSE COALESCE(t.sample_count, 0) END), 0),
+                MIN(j.created_at)
+         FROM jobs j LEFT JOIN trajectories t ON t.job_id = j.id
+         WHERE j.kind = 'episode' AND ($1 = 1 OR j.owner IS $2) AND j.created_at > $3",
+    )
+    .bind(sees.all())
+    .bind(sees.owner())
+    .bind(clock::format(now - DAY))
+    .fetch_one(conn)
+    .await?;
+    Ok((u64::try_from(steps).unwrap_or(0), oldest))
+}
+
+async fn stored_bytes(conn: &mut SqliteConnection, sees: Sees<'_>) -> Result<u64, StoreError> {
+    let n: i64 = sqlx::query_scalar(
+        "SELECT (SELECT COALESCE(SUM(t.byte_count), 0) FROM trajectories t
+                 JOIN jobs j ON j.id = t.job_id WHERE ($1 = 1 OR j.owner IS $2))
+              + (SELECT COALESCE(SUM(length(document)), 0) FROM scenarios
+                 WHERE ($1 = 1 OR owner IS $2))",
+    )
+    .bind(sees.all())
+    .bind(sees.owner())
+    .fetch_one(conn)
+    .await?;
+    Ok(u64::try_from(n).unwrap_or(0))
+}
+
+async fn check_quotas(
+    conn: &mut SqliteConnection,
+    scope: QuotaScope,
+    quotas: &Quotas,
+    sees: Sees<'_>,
+    steps: u64,
+    now: time::OffsetDateTime,
+) -> Result<Option<QuotaRefusal>, StoreError> {
+    let refuse = |quota, limit, used, retry_after_s| {
+        Some(QuotaRefusal {
+            quota,
+            scope,
+            limit,
+            used,
+            retry_after_s,
+        })
+    };
+    if let Some(limit) = quotas.active_jobs {
+        let used = active_jobs(conn, sees).await?;
+        if used >= limit {
+            // A job finishing frees a slot; no time is known, so the queue's
+            // usual hint.
+            return Ok(refuse(Quota::ActiveJobs, limit, used, Some(2)));
+        }
+    }
+    if let (Some(limit), true) = (quotas.steps_per_day, steps > 0) {
+        let (used, oldest) = steps_today(conn, sees, now).await?;
+        if used.saturating_add(steps) > limit {
+            // The oldest counted episode leaves the window first.
+            let retry = oldest
+                .and_then(|t| clock::parse(&t))
+                .map(|t| (t + DAY - now).whole_seconds().max(1))
+                .and_then(|s| u64::try_from(s).ok());
+            return Ok(refuse(Quota::StepsPerDay, limit, used + steps, retry));
+        }
+    }
+    if let Some(limit) = quotas.stored_bytes {
+        let used = stored_bytes(conn, sees).await?;
+        if used >= limit {
+            return Ok(refuse(Quota::StoredBytes, limit, used, None));
+        }
+    }
+    Ok(None)
+}
 
 impl Store {
-    /// Queues a job of `kind` unless `capacity` jobs of that kind are already
-    /// queued or running; `None` when the queue is full.
-    pub async fn enqueue_bounded(
+    /// Queues a job if the queue of its kind has room and the owner's and the
+    /// server's quotas allow it, all in one transaction (see the module docs
+    /// for how usage is counted). A refusal stores nothing.
+    pub async fn admit(
         &self,
         kind: JobKind,
         payload: &Value,
-        capacity: u64,
-    ) -> Result<Option<JobRecord>, StoreError> {
+        admission: &Admission<'_>,
+    ) -> Result<Admitted, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let active: i64 = sqlx::query_scalar(
             "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND status IN ('queued', 'running')",
@@ -34,14 +244,31 @@ impl Store {
         .bind(kind.as_str())
         .fetch_one(&mut *tx)
         .await?;
-        if u64::try_from(active).unwrap_or(0) >= capacity {
-            return Ok(None);
+        if u64::try_from(active).unwrap_or(0) >= admission.capacity {
+            return Ok(Admitted::QueueFull);
+        }
+        let now = time::OffsetDateTime::now_utc();
+        let checks = [
+            (QuotaScope::Owner, admission.owner_quotas),
+            (QuotaScope::Server, Some(admission.server_quotas)),
+        ];
+        for (scope, quotas) in checks {
+            let Some(quotas) = quotas else { continue };
+            let owner = match scope {
+                QuotaScope::Owner => Sees::Owner(admission.owner.name.as_deref()),
+                QuotaScope::Server => Sees::Everything,
+            };
+            if let Some(refusal) =
+                check_quotas(&mut tx, scope, quotas, owner, admission.steps, now).await?
+            {
+                return Ok(Admitted::OverQuota(refusal));
+            }
         }
         let (id, now) = clock::new_row();
         let row = sqlx::query(concat!(
             "INSERT INTO jobs (id, kind, status, payload, priority, max_attempts,
-                               created_at, updated_at)
-             VALUES ($1, $2, 'queued', $3, 0, 3, $4, $4)
+                               created_at, updated_at, owner, owner_key)
+             VALUES ($1, $2, 'queued', $3, 0, 3, $4, $4, $5, $6)
              RETURNING ",
             job_columns!()
         ))
@@ -49,11 +276,60 @@ impl Store {
         .bind(kind.as_str())
         .bind(clock::json_text(payload))
         .bind(now)
+        .bind(admission.owner.name.as_deref())
+        .bind(admission.owner.key_id.as_deref())
         .fetch_one(&mut *tx)
         .await?;
         let job = jobs::from_row(&row)?;
         tx.commit().await?;
-        Ok(Some(job))
+        Ok(Admitted::Job(Box::new(job)))
+    }
+
+    /// The stored bytes quota alone, for storing scenarios (which are not
+    /// jobs): `Some` refusal when the owner's or the server's usage has
+    /// reached its quota.
+    pub async fn check_storage(
+        &self,
+        owner: &Owner,
+        owner_quotas: Option<&Quotas>,
+        server_quotas: &Quotas,
+    ) -> Result<Option<QuotaRefusal>, StoreError> {
+        let mut conn = self.pool.acquire().await?;
+        let checks = [
+            (
+                QuotaScope::Owner,
+                owner_quotas,
+                Sees::Owner(owner.name.as_deref()),
+            ),
+            (QuotaScope::Server, Some(server_quotas), Sees::Everything),
+        ];
+        for (scope, quotas, sees) in checks {
+            let Some(limit) = quotas.and_then(|q| q.stored_bytes) else {
+                continue;
+            };
+            let used = stored_bytes(&mut conn, sees).await?;
+            if used >= limit {
+                return Ok(Some(QuotaRefusal {
+                    quota: Quota::StoredBytes,
+                    scope,
+                    limit,
+                    used,
+                    retry_after_s: None,
+                }));
+            }
+        }
+        Ok(None)
+    }
+
+    /// What `owner` uses now, against each quota.
+    pub async fn usage(&self, sees: Sees<'_>) -> Result<Usage, StoreError> {
+        let mut conn = self.pool.acquire().await?;
+        let now = time::OffsetDateTime::now_utc();
+        Ok(Usage {
+            active_jobs: active_jobs(&mut conn, sees).await?,
+            steps_today: steps_today(&mut conn, sees, now).await?.0,
+            stored_bytes: stored_bytes(&mut conn, sees).await?,
+        })
     }
 
     /// Hands a running job back to the queue (its worker is shutting down),

@@ -28,6 +28,13 @@ pub(crate) fn format(at: OffsetDateTime) -> String {
         .unwrap_or_default()
 }
 
+/// Parses a stored timestamp (`None` for anything else).
+pub(crate) fn parse(text: &str) -> Option<OffsetDateTime> {
+    time::PrimitiveDateTime::parse(text, FORMAT)
+        .ok()
+        .map(time::PrimitiveDateTime::assume_utc)
+}
+
 /// The current time, formatted.
 pub(crate) fn now() -> String {
     format(OffsetDateTime::now_utc())

@@ -10,10 +10,10 @@ use sqlx::Row;
 use sqlx::sqlite::SqliteRow;
 
 use super::page::Keyset;
-use super::{Page, PageRequest, Store, StoreError, clock};
+use super::{Owner, Page, PageRequest, Sees, Store, StoreError, clock};
 
 /// A controller to store.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct NewController {
     /// The controller family (`"genetic_fuzzy"`, `"pure_fuzzy"`, …).
     pub kind: String,
@@ -21,6 +21,8 @@ pub struct NewController {
     pub params: Value,
     /// Provenance, e.g. `{"tuning_job": "<id>"}` or `"builtin"`.
     pub source: Value,
+    /// Who stores it (a tuning job's controller belongs to the job's owner).
+    pub owner: Owner,
 }
 
 /// A stored controller.
@@ -36,11 +38,16 @@ pub struct ControllerRecord {
     pub source: Value,
     /// Insertion time (RFC 3339 UTC, milliseconds).
     pub created_at: String,
+    /// Who stored it.
+    pub owner: Owner,
 }
 
-pub(crate) const INSERT: &str =
-    "INSERT INTO controllers (id, kind, params, source, created_at) VALUES ($1, $2, $3, $4, $5)
-     RETURNING id, kind, params, source, created_at";
+pub(crate) const INSERT: &str = "INSERT INTO controllers
+         (id, kind, params, source, created_at, owner, owner_key)
+     VALUES ($1, $2, $3, $4, $5, $6, $7)
+     RETURNING id, kind, params, source, created_at, owner, owner_key";
+
+const COLUMNS: &str = "id, kind, params, source, created_at, owner, owner_key";
 
 /// Binds a [`NewController`] to [`INSERT`] under a new id and creation time
 /// (build it once the transaction holds the write lock; see
@@ -55,6 +62,8 @@ pub(crate) fn insert_query<'a>(
         .bind(clock::json_text(&controller.params))
         .bind(clock::json_text(&controller.source))
         .bind(created_at)
+        .bind(controller.owner.name.as_deref())
+        .bind(controller.owner.key_id.as_deref())
 }
 
 pub(crate) fn from_row(row: &SqliteRow) -> Result<ControllerRecord, StoreError> {
@@ -66,6 +75,10 @@ pub(crate) fn from_row(row: &SqliteRow) -> Result<ControllerRecord, StoreError> 
         params: clock::parse_json("controllers.params", &params)?,
         source: clock::parse_json("controllers.source", &source)?,
         created_at: row.try_get("created_at")?,
+        owner: Owner {
+            name: row.try_get("owner")?,
+            key_id: row.try_get("owner_key")?,
+        },
     })
 }
 
@@ -84,37 +97,42 @@ impl Store {
 
     /// The controller with this id, if stored.
     pub async fn get_controller(&self, id: &str) -> Result<Option<ControllerRecord>, StoreError> {
-        let row = sqlx::query(
-            "SELECT id, kind, params, source, created_at FROM controllers WHERE id = $1",
-        )
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "SELECT {COLUMNS} FROM controllers WHERE id = $1"
+        )))
         .bind(id)
         .fetch_optional(&self.pool)
         .await?;
         row.as_ref().map(from_row).transpose()
     }
 
-    /// Stored controllers, newest first.
+    /// Stored controllers that `sees` includes, newest first.
     pub async fn list_controllers(
         &self,
+        sees: Sees<'_>,
         page: &PageRequest,
     ) -> Result<Page<ControllerRecord>, StoreError> {
         let keyset = Keyset::from_request(page)?;
         let rows = match &keyset.after {
             None => {
-                sqlx::query(
-                    "SELECT id, kind, params, source, created_at FROM controllers
-                     ORDER BY created_at DESC, id DESC LIMIT $1",
-                )
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "SELECT {COLUMNS} FROM controllers WHERE ($1 = 1 OR owner IS $2)
+                     ORDER BY created_at DESC, id DESC LIMIT $3"
+                )))
+                .bind(sees.all())
+                .bind(sees.owner())
                 .bind(keyset.fetch_limit())
                 .fetch_all(&self.pool)
                 .await?
             }
             Some((created_at, id)) => {
-                sqlx::query(
-                    "SELECT id, kind, params, source, created_at FROM controllers
-                     WHERE (created_at, id) < ($1, $2)
-                     ORDER BY created_at DESC, id DESC LIMIT $3",
-                )
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "SELECT {COLUMNS} FROM controllers WHERE ($1 = 1 OR owner IS $2)
+                     AND (created_at, id) < ($3, $4)
+                     ORDER BY created_at DESC, id DESC LIMIT $5"
+                )))
+                .bind(sees.all())
+                .bind(sees.owner())
                 .bind(created_at)
                 .bind(id)
                 .bind(keyset.fetch_limit())

@@ -21,7 +21,7 @@ use sqlx::Row;
 use sqlx::sqlite::SqliteRow;
 
 use super::page::Keyset;
-use super::{Page, PageRequest, Store, StoreError, clock};
+use super::{Owner, Page, PageRequest, Sees, Store, StoreError, clock};
 
 /// What a job does. Stored as plain text so a new kind needs no migration.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -126,6 +126,8 @@ pub struct EnqueueOptions {
     /// Claims allowed before a job whose lease keeps expiring is failed
     /// (clamped to at least 1).
     pub max_attempts: u32,
+    /// Who is enqueueing it.
+    pub owner: Owner,
 }
 
 impl Default for EnqueueOptions {
@@ -134,6 +136,7 @@ impl Default for EnqueueOptions {
             priority: 0,
             idempotency_key: None,
             max_attempts: 3,
+            owner: Owner::default(),
         }
     }
 }
@@ -188,6 +191,8 @@ pub struct JobRecord {
     pub finished_at: Option<String>,
     /// When the row last changed.
     pub updated_at: String,
+    /// Who made it.
+    pub owner: Owner,
 }
 
 fn parse_status(name: &str) -> Result<JobStatus, StoreError> {
@@ -224,6 +229,10 @@ pub(crate) fn from_row(row: &SqliteRow) -> Result<JobRecord, StoreError> {
         started_at: row.try_get("started_at")?,
         finished_at: row.try_get("finished_at")?,
         updated_at: row.try_get("updated_at")?,
+        owner: Owner {
+            name: row.try_get("owner")?,
+            key_id: row.try_get("owner_key")?,
+        },
     })
 }
 
@@ -264,8 +273,8 @@ impl Store {
         let (id, now) = clock::new_row();
         let row = sqlx::query(concat!(
             "INSERT INTO jobs (id, kind, status, payload, priority, max_attempts, idempotency_key,
-                               created_at, updated_at)
-             VALUES ($1, $2, 'queued', $3, $4, $5, $6, $7, $7)
+                               created_at, updated_at, owner, owner_key)
+             VALUES ($1, $2, 'queued', $3, $4, $5, $6, $7, $7, $8, $9)
              RETURNING ",
             job_columns!(),
             ""
@@ -277,6 +286,8 @@ impl Store {
         .bind(i64::from(opts.max_attempts.max(1)))
         .bind(opts.idempotency_key.as_deref())
         .bind(now)
+        .bind(opts.owner.name.as_deref())
+        .bind(opts.owner.key_id.as_deref())
         .fetch_one(&mut *tx)
         .await?;
         let job = from_row(&row)?;
@@ -297,10 +308,11 @@ impl Store {
         row.as_ref().map(from_row).transpose()
     }
 
-    /// Jobs of one kind (or all kinds), newest first.
+    /// Jobs of one kind (or all kinds) that `sees` includes, newest first.
     pub async fn list_jobs(
         &self,
         kind: Option<JobKind>,
+        sees: Sees<'_>,
         page: &PageRequest,
     ) -> Result<Page<JobRecord>, StoreError> {
         let keyset = Keyset::from_request(page)?;
@@ -312,10 +324,12 @@ impl Store {
                 sqlx::query(concat!(
                     "SELECT ",
                     job_columns!(),
-                    " FROM jobs WHERE ($1 IS NULL OR kind = $1)
-                     ORDER BY created_at DESC, id DESC LIMIT $2"
+                    " FROM jobs WHERE ($1 IS NULL OR kind = $1) AND ($2 = 1 OR owner IS $3)
+                     ORDER BY created_at DESC, id DESC LIMIT $4"
                 ))
                 .bind(kind)
+                .bind(sees.all())
+                .bind(sees.owner())
                 .bind(keyset.fetch_limit())
                 .fetch_all(&self.pool)
                 .await?
@@ -324,11 +338,13 @@ impl Store {
                 sqlx::query(concat!(
                     "SELECT ",
                     job_columns!(),
-                    " FROM jobs WHERE ($1 IS NULL OR kind = $1)
-                     AND (created_at, id) < ($2, $3)
-                     ORDER BY created_at DESC, id DESC LIMIT $4"
+                    " FROM jobs WHERE ($1 IS NULL OR kind = $1) AND ($2 = 1 OR owner IS $3)
+                     AND (created_at, id) < ($4, $5)
+                     ORDER BY created_at DESC, id DESC LIMIT $6"
                 ))
                 .bind(kind)
+                .bind(sees.all())
+                .bind(sees.owner())
                 .bind(created_at)
                 .bind(id)
                 .bind(keyset.fetch_limit())

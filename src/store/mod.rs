@@ -71,17 +71,20 @@ macro_rules! job_columns {
     () => {
         "id, kind, status, payload, result, error, progress, priority, attempts, max_attempts, \
          cancel_requested, idempotency_key, lease_owner, lease_expires_at, controller_id, \
-         created_at, started_at, finished_at, updated_at"
+         created_at, started_at, finished_at, updated_at, owner, owner_key"
     };
 }
 
 mod admission;
 mod clock;
 mod controllers;
+mod deletion;
 mod error;
 mod events;
 mod jobs;
+mod keys;
 mod lease;
+mod owners;
 mod page;
 mod scenarios;
 mod trajectories;
@@ -93,11 +96,15 @@ use sqlx::SqlitePool;
 use sqlx::migrate::Migrator;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
+pub use admission::{Admission, Admitted, Quota, QuotaRefusal, QuotaScope, Quotas, Usage};
 pub use controllers::{ControllerRecord, NewController};
+pub use deletion::Removal;
 pub use error::StoreError;
 pub use events::EventRecord;
 pub use jobs::{EnqueueOptions, Enqueued, JobKind, JobRecord, JobStatus};
+pub use keys::{KeyRecord, Scope};
 pub use lease::{ClaimedJob, LeaseStatus, LeaseToken};
+pub use owners::{Owner, Sees};
 pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};
 pub use scenarios::ScenarioRecord;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};

@@ -9,7 +9,7 @@ use sqlx::Row;
 use sqlx::sqlite::SqliteRow;
 
 use super::page::Keyset;
-use super::{Page, PageRequest, Store, StoreError, clock};
+use super::{Owner, Page, PageRequest, Sees, Store, StoreError, clock};
 
 /// A stored scenario.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,6 +22,8 @@ pub struct ScenarioRecord {
     pub document: Value,
     /// Insertion time (RFC 3339 UTC, milliseconds).
     pub created_at: String,
+    /// Who stored it.
+    pub owner: Owner,
 }
 
 fn from_row(row: &SqliteRow) -> Result<ScenarioRecord, StoreError> {
@@ -31,26 +33,36 @@ fn from_row(row: &SqliteRow) -> Result<ScenarioRecord, StoreError> {
         name: row.try_get("name")?,
         document: clock::parse_json("scenarios.document", &document)?,
         created_at: row.try_get("created_at")?,
+        owner: Owner {
+            name: row.try_get("owner")?,
+            key_id: row.try_get("owner_key")?,
+        },
     })
 }
+
+const COLUMNS: &str = "id, name, document, created_at, owner, owner_key";
 
 impl Store {
     /// Stores a scenario document under a new id.
     pub async fn insert_scenario(
         &self,
+        owner: &Owner,
         name: Option<&str>,
         document: &Value,
     ) -> Result<ScenarioRecord, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let (id, created_at) = clock::new_row();
         let row = sqlx::query(
-            "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, $2, $3, $4)
-             RETURNING id, name, document, created_at",
+            "INSERT INTO scenarios (id, name, document, created_at, owner, owner_key)
+             VALUES ($1, $2, $3, $4, $5, $6)
+             RETURNING id, name, document, created_at, owner, owner_key",
         )
         .bind(id)
         .bind(name)
         .bind(clock::json_text(document))
         .bind(created_at)
+        .bind(owner.name.as_deref())
+        .bind(owner.key_id.as_deref())
         .fetch_one(&mut *tx)
         .await?;
         let record = from_row(&row)?;
@@ -62,6 +74,7 @@ impl Store {
     /// in order; they share one insertion time.
     pub async fn insert_scenarios(
         &self,
+        owner: &Owner,
         scenarios: &[(Option<String>, Value)],
     ) -> Result<Vec<ScenarioRecord>, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
@@ -72,13 +85,16 @@ impl Store {
             // Later ids of the batch sort after earlier ones under the first time.
             let now = now.get_or_insert(created_at);
             let row = sqlx::query(
-                "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, $2, $3, $4)
-                 RETURNING id, name, document, created_at",
+                "INSERT INTO scenarios (id, name, document, created_at, owner, owner_key)
+                 VALUES ($1, $2, $3, $4, $5, $6)
+                 RETURNING id, name, document, created_at, owner, owner_key",
             )
             .bind(id)
             .bind(name.as_deref())
             .bind(clock::json_text(document))
             .bind(&*now)
+            .bind(owner.name.as_deref())
+            .bind(owner.key_id.as_deref())
             .fetch_one(&mut *tx)
             .await?;
             records.push(from_row(&row)?);
@@ -89,35 +105,42 @@ impl Store {
 
     /// The scenario with this id, if stored.
     pub async fn get_scenario(&self, id: &str) -> Result<Option<ScenarioRecord>, StoreError> {
-        let row = sqlx::query("SELECT id, name, document, created_at FROM scenarios WHERE id = $1")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?;
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "SELECT {COLUMNS} FROM scenarios WHERE id = $1"
+        )))
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
         row.as_ref().map(from_row).transpose()
     }
 
-    /// Stored scenarios, newest first.
+    /// Stored scenarios that `sees` includes, newest first.
     pub async fn list_scenarios(
         &self,
+        sees: Sees<'_>,
         page: &PageRequest,
     ) -> Result<Page<ScenarioRecord>, StoreError> {
         let keyset = Keyset::from_request(page)?;
         let rows = match &keyset.after {
             None => {
-                sqlx::query(
-                    "SELECT id, name, document, created_at FROM scenarios
-                     ORDER BY created_at DESC, id DESC LIMIT $1",
-                )
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "SELECT {COLUMNS} FROM scenarios WHERE ($1 = 1 OR owner IS $2)
+                     ORDER BY created_at DESC, id DESC LIMIT $3"
+                )))
+                .bind(sees.all())
+                .bind(sees.owner())
                 .bind(keyset.fetch_limit())
                 .fetch_all(&self.pool)
                 .await?
             }
             Some((created_at, id)) => {
-                sqlx::query(
-                    "SELECT id, name, document, created_at FROM scenarios
-                     WHERE (created_at, id) < ($1, $2)
-                     ORDER BY created_at DESC, id DESC LIMIT $3",
-                )
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "SELECT {COLUMNS} FROM scenarios WHERE ($1 = 1 OR owner IS $2)
+                     AND (created_at, id) < ($3, $4)
+                     ORDER BY created_at DESC, id DESC LIMIT $5"
+                )))
+                .bind(sees.all())
+                .bind(sees.owner())
                 .bind(created_at)
                 .bind(id)
                 .bind(keyset.fetch_limit())

@@ -126,6 +126,15 @@ impl TuningConfig {
         self.episode_seeds.clone().unwrap_or_else(|| vec![1, 2])
     }
 
+    /// Episodes the whole run evaluates: population × generations ×
+    /// scenarios × seeds.
+    pub fn episodes(&self, scenario_count: usize) -> u64 {
+        (self.population as u64)
+            .saturating_mul(self.generations as u64)
+            .saturating_mul(scenario_count as u64)
+            .saturating_mul(self.episode_seeds().len() as u64)
+    }
+
     /// Validates the settings for `scenario_count` scenarios. Pointers name
     /// the request's fields (`/population`, `/blx_alpha`, …).
     pub fn validate(&self, scenario_count: usize) -> Result<(), ValidationErrors> {
@@ -162,10 +171,7 @@ impl TuningConfig {
             "/scenarios",
             format!("a tuning run uses 1 to {MAX_SCENARIOS} scenarios, got {scenario_count}"),
         );
-        let episodes = (self.population as u64)
-            .saturating_mul(self.generations as u64)
-            .saturating_mul(scenario_count as u64)
-            .saturating_mul(seeds.len() as u64);
+        let episodes = self.episodes(scenario_count);
         v.check(
             episodes <= MAX_EPISODES,
             "/generations",

@@ -49,6 +49,11 @@ pub async fn spawn_app_with(limits: Limits) -> TestApp {
 }
 
 impl TestApp {
+    /// The service's SQLite file.
+    pub fn database(&self) -> std::path::PathBuf {
+        self._dir.path().join("culdesac.db")
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
     }

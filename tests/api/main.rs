@@ -4,6 +4,7 @@
 
 mod helpers;
 
+mod access;
 mod caching;
 mod comparisons;
 mod concurrency;

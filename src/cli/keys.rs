@@ -1,0 +1,141 @@
+//! `culdesac keys create|list|revoke`: API keys, managed on the database
+//! file directly (a running server sees a change on its next request).
+//!
+//! `create` prints the token once, alone on stdout, so a script can capture
+//! it (`TOKEN=$(culdesac keys create …)`); only its hash is stored.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use culdesac::store::{Scope, Store};
+
+#[derive(Debug, Args)]
+pub struct KeysArgs {
+    #[command(subcommand)]
+    command: KeysCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum KeysCommand {
+    /// Create a key and print its token (once: only its hash is stored).
+    Create {
+        /// The SQLite database file of the service (created if missing).
+        #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
+        database: PathBuf,
+        /// The principal it authenticates, 1–64 of `A–Z a–z 0–9 . _ -`. Keys
+        /// with the same name share their resources and quotas.
+        #[arg(long)]
+        name: String,
+        /// read: GET only; write: also create, cancel, delete; admin: every
+        /// principal's resources and /metrics.
+        #[arg(long, value_enum)]
+        scope: ScopeArg,
+    },
+    /// List keys (never their tokens): id, name, scope, prefix, created, revoked.
+    List {
+        /// The SQLite database file of the service.
+        #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
+        database: PathBuf,
+    },
+    /// Revoke a key, by id or by its prefix (`cds_` and 8 characters).
+    Revoke {
+        /// The SQLite database file of the service.
+        #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
+        database: PathBuf,
+        /// The key's id or prefix, as `keys list` shows them.
+        key: String,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ScopeArg {
+    Read,
+    Write,
+    Admin,
+}
+
+impl From<ScopeArg> for Scope {
+    fn from(s: ScopeArg) -> Scope {
+        match s {
+            ScopeArg::Read => Scope::Read,
+            ScopeArg::Write => Scope::Write,
+            ScopeArg::Admin => Scope::Admin,
+        }
+    }
+}
+
+async fn open(database: &std::path::Path) -> Result<Store> {
+    Store::open(database)
+        .await
+        .with_context(|| format!("cannot open the database {}", database.display()))
+}
+
+pub fn keys(args: KeysArgs) -> Result<ExitCode> {
+    let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
+    runtime.block_on(async {
+        match args.command {
+            KeysCommand::Create {
+                database,
+                name,
+                scope,
+            } => {
+                if !culdesac::keys::valid_name(&name) {
+                    bail!("--name must be 1 to 64 of A-Z a-z 0-9 . _ -, got {name:?}");
+                }
+                let store = open(&database).await?;
+                let token = culdesac::keys::new_token()
+                    .map_err(|e| anyhow::anyhow!("no randomness from the OS: {e}"))?;
+                let key = store
+                    .insert_key(
+                        &name,
+                        scope.into(),
+                        culdesac::keys::shown_prefix(&token),
+                        &culdesac::keys::hash(&token),
+                    )
+                    .await?;
+                store.close().await;
+                eprintln!(
+                    "created key {} ({}, scope {}); the token is printed once, below:",
+                    key.id,
+                    key.name,
+                    key.scope.as_str()
+                );
+                println!("{token}");
+            }
+            KeysCommand::List { database } => {
+                let store = open(&database).await?;
+                let keys = store.list_keys().await?;
+                store.close().await;
+                println!("id\tname\tscope\tprefix\tcreated_at\trevoked_at");
+                for k in keys {
+                    println!(
+                        "{}\t{}\t{}\t{}\t{}\t{}",
+                        k.id,
+                        k.name,
+                        k.scope.as_str(),
+                        k.prefix,
+                        k.created_at,
+                        k.revoked_at.as_deref().unwrap_or("-")
+                    );
+                }
+            }
+            KeysCommand::Revoke { database, key } => {
+                let store = open(&database).await?;
+                let revoked = store.revoke_key(&key).await;
+                store.close().await;
+                match revoked? {
+                    Some(k) => eprintln!(
+                        "revoked key {} ({}) at {}",
+                        k.id,
+                        k.name,
+                        k.revoked_at.as_deref().unwrap_or("?")
+                    ),
+                    None => bail!("no key has the id or prefix {key:?}"),
+                }
+            }
+        }
+        Ok(ExitCode::SUCCESS)
+    })
+}

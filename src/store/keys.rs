@@ -1,0 +1,171 @@
+//! API keys: created and revoked by `culdesac keys`, looked up by the HTTP
+//! layer on every request that carries one.
+//!
+//! The store never sees a token, only its SHA-256 (hex). A token is 32 bytes
+//! from the operating system's generator, so a fast hash is enough: a slow
+//! password hash protects guessable secrets, and these are not guessable.
+//! The lookup is by the hash's unique index, so no comparison of secrets
+//! happens in application code.
+
+use sqlx::Row;
+use sqlx::sqlite::SqliteRow;
+
+use super::{Store, StoreError, clock};
+
+/// What a key may do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Scope {
+    /// Read its principal's resources (and the built-ins).
+    Read,
+    /// Also create, cancel and delete them.
+    Write,
+    /// Everything, on every principal's resources; metrics.
+    Admin,
+}
+
+impl Scope {
+    /// Every scope, weakest first.
+    pub const ALL: [Scope; 3] = [Scope::Read, Scope::Write, Scope::Admin];
+
+    /// The stored name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Scope::Read => "read",
+            Scope::Write => "write",
+            Scope::Admin => "admin",
+        }
+    }
+
+    /// The scope with this stored name.
+    pub fn from_name(name: &str) -> Option<Scope> {
+        Scope::ALL.into_iter().find(|s| s.as_str() == name)
+    }
+}
+
+/// A stored key (never its token).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct KeyRecord {
+    /// Generated id (UUIDv7).
+    pub id: String,
+    /// The principal it authenticates.
+    pub name: String,
+    /// What it may do.
+    pub scope: Scope,
+    /// The token's first characters, to recognise it.
+    pub prefix: String,
+    /// When it was created.
+    pub created_at: String,
+    /// When it was revoked, if it was.
+    pub revoked_at: Option<String>,
+}
+
+fn from_row(row: &SqliteRow) -> Result<KeyRecord, StoreError> {
+    let scope: String = row.try_get("scope")?;
+    Ok(KeyRecord {
+        id: row.try_get("id")?,
+        name: row.try_get("name")?,
+        scope: Scope::from_name(&scope)
+            .ok_or_else(|| StoreError::Corrupt(format!("unknown key scope {scope:?}")))?,
+        prefix: row.try_get("prefix")?,
+        created_at: row.try_get("created_at")?,
+        revoked_at: row.try_get("revoked_at")?,
+    })
+}
+
+const COLUMNS: &str = "id, name, scope, prefix, created_at, revoked_at";
+
+impl Store {
+    /// Stores a new key under `hash` (the SHA-256 of its token, hex).
+    pub async fn insert_key(
+        &self,
+        name: &str,
+        scope: Scope,
+        prefix: &str,
+        hash: &str,
+    ) -> Result<KeyRecord, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (id, created_at) = clock::new_row();
+        let row = sqlx::query(
+            "INSERT INTO api_keys (id, name, scope, prefix, hash, created_at)
+             VALUES ($1, $2, $3, $4, $5, $6)
+             RETURNING id, name, scope, prefix, created_at, revoked_at",
+        )
+        .bind(id)
+        .bind(name)
+        .bind(scope.as_str())
+        .bind(prefix)
+        .bind(hash)
+        .bind(created_at)
+        .fetch_one(&mut *tx)
+        .await?;
+        let key = from_row(&row)?;
+        tx.commit().await?;
+        Ok(key)
+    }
+
+    /// The key whose token hashes to `hash`, revoked or not.
+    pub async fn key_by_hash(&self, hash: &str) -> Result<Option<KeyRecord>, StoreError> {
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "SELECT {COLUMNS} FROM api_keys WHERE hash = $1"
+        )))
+        .bind(hash)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.as_ref().map(from_row).transpose()
+    }
+
+    /// Every key, oldest first.
+    pub async fn list_keys(&self) -> Result<Vec<KeyRecord>, StoreError> {
+        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "SELECT {COLUMNS} FROM api_keys ORDER BY created_at, id"
+        )))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(from_row).collect()
+    }
+
+    /// Whether any key that is not revoked exists (without one, a service on
+    /// loopback runs open).
+    pub async fn any_active_key(&self) -> Result<bool, StoreError> {
+        let found: bool =
+            sqlx::query_scalar("SELECT EXISTS (SELECT 1 FROM api_keys WHERE revoked_at IS NULL)")
+                .fetch_one(&self.pool)
+                .await?;
+        Ok(found)
+    }
+
+    /// Revokes the key with this id, or the one key whose token starts with
+    /// this prefix. Returns the key as it is now (revoking twice keeps the
+    /// first time), `None` when nothing matches, and a conflict when a prefix
+    /// matches several keys.
+    pub async fn revoke_key(&self, id_or_prefix: &str) -> Result<Option<KeyRecord>, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "SELECT {COLUMNS} FROM api_keys WHERE id = $1 OR prefix = $1"
+        )))
+        .bind(id_or_prefix)
+        .fetch_all(&mut *tx)
+        .await?;
+        let key = match rows.as_slice() {
+            [] => return Ok(None),
+            [one] => from_row(one)?,
+            _ => {
+                return Err(StoreError::Conflict(format!(
+                    "{id_or_prefix:?} names {} keys; give the key's id",
+                    rows.len()
+                )));
+            }
+        };
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "UPDATE api_keys SET revoked_at = COALESCE(revoked_at, $2) WHERE id = $1
+             RETURNING {COLUMNS}"
+        )))
+        .bind(&key.id)
+        .bind(clock::now())
+        .fetch_one(&mut *tx)
+        .await?;
+        let key = from_row(&row)?;
+        tx.commit().await?;
+        Ok(Some(key))
+    }
+}
