@@ -19,6 +19,7 @@ pub mod ga;
 pub mod geometry;
 pub mod import;
 pub mod jobs;
+pub mod metrics;
 pub mod nav;
 pub mod render;
 pub mod robot;

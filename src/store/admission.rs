@@ -27,7 +27,7 @@ impl Store {
         payload: &Value,
         capacity: u64,
     ) -> Result<Option<JobRecord>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("enqueue_bounded").await?;
         let active: i64 = sqlx::query_scalar(
             "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND status IN ('queued', 'running')",
         )

@@ -75,7 +75,7 @@ impl Store {
         &self,
         controller: &NewController,
     ) -> Result<ControllerRecord, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("insert_controller").await?;
         let row = insert_query(controller).fetch_one(&mut *tx).await?;
         let record = from_row(&row)?;
         tx.commit().await?;

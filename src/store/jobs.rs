@@ -237,7 +237,7 @@ impl Store {
         payload: &Value,
         opts: &EnqueueOptions,
     ) -> Result<Enqueued, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("enqueue").await?;
         if let Some(key) = &opts.idempotency_key {
             let existing = sqlx::query(concat!(
                 "SELECT ",

@@ -106,7 +106,7 @@ impl Store {
             return Ok(None);
         }
 
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("claim").await?;
         // PostgreSQL: the inner SELECT adds `FOR UPDATE SKIP LOCKED` and the
         // kind filter becomes `kind = ANY($5)`.
         let row = sqlx::query(concat!(
@@ -205,7 +205,7 @@ impl Store {
         progress: &Value,
     ) -> Result<Option<i64>, StoreError> {
         let now = clock::now();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("checkpoint_generation").await?;
         let held = sqlx::query(
             "UPDATE jobs SET progress = $3, updated_at = $4
              WHERE id = $1 AND lease_token = $2 AND status = 'running'",
@@ -271,7 +271,7 @@ impl Store {
         result: &Value,
         controller: &NewController,
     ) -> Result<Option<ControllerRecord>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("complete_tuning").await?;
         let row = controllers::insert_query(controller)
             .fetch_one(&mut *tx)
             .await?;
@@ -351,7 +351,7 @@ impl Store {
     /// half lease.
     pub async fn reap_expired(&self) -> Result<usize, StoreError> {
         let now = clock::now();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("reap_expired").await?;
         let mut changed = 0;
         let statements = [
             "UPDATE jobs SET status = 'cancelled', lease_token = NULL, lease_expires_at = NULL,

@@ -84,6 +84,7 @@ mod jobs;
 mod lease;
 mod page;
 mod scenarios;
+mod stats;
 mod trajectories;
 
 use std::path::Path;

@@ -41,7 +41,7 @@ impl Store {
         name: Option<&str>,
         document: &Value,
     ) -> Result<ScenarioRecord, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("insert_scenario").await?;
         let (id, created_at) = clock::new_row();
         let row = sqlx::query(
             "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, $2, $3, $4)
@@ -64,7 +64,7 @@ impl Store {
         &self,
         scenarios: &[(Option<String>, Value)],
     ) -> Result<Vec<ScenarioRecord>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("insert_scenarios").await?;
         let mut now = None;
         let mut records = Vec::with_capacity(scenarios.len());
         for (name, document) in scenarios {

@@ -74,7 +74,7 @@ impl Store {
         bytes: &[u8],
     ) -> Result<bool, StoreError> {
         let now = clock::now();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("append_trajectory_chunk").await?;
         let held: Option<i64> = sqlx::query_scalar(
             "SELECT attempts FROM jobs WHERE id = $1 AND lease_token = $2 AND status = 'running'",
         )
