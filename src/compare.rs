@@ -64,6 +64,17 @@ pub fn compare(
     max_steps: u64,
     pool: &rayon::ThreadPool,
 ) -> Vec<ComparisonRow> {
+    compare_counted(scenarios, controllers, seeds, max_steps, pool).0
+}
+
+/// [`compare`], also returning the control cycles simulated by all its runs.
+pub fn compare_counted(
+    scenarios: &[(String, Scenario)],
+    controllers: &[(String, ControllerConfig)],
+    seeds: &[u64],
+    max_steps: u64,
+    pool: &rayon::ThreadPool,
+) -> (Vec<ComparisonRow>, u64) {
     let jobs: Vec<(usize, usize, u64)> = (0..controllers.len())
         .flat_map(|c| {
             (0..scenarios.len()).flat_map(move |s| seeds.iter().map(move |&seed| (c, s, seed)))
@@ -104,7 +115,8 @@ pub fn compare(
             shortest[s],
         ));
     }
-    rows
+    let steps = reports.iter().map(|r| r.metrics.steps).sum();
+    (rows, steps)
 }
 
 fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {

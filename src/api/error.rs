@@ -259,8 +259,15 @@ impl ApiError {
         e
     }
 
-    /// 503 with `Retry-After`: a queue is at its capacity.
+    /// 503 with `Retry-After`: a queue is at its capacity. Counted in
+    /// `culdesac_admissions_refused_total{reason="<what>_queue_full"}`.
     pub fn queue_full(what: &str, capacity: u64, retry_after_secs: u64) -> Self {
+        crate::metrics::admission_refused(match what {
+            "episode" => "episode_queue_full",
+            "tuning" => "tuning_queue_full",
+            "comparison" => "comparison_queue_full",
+            _ => "queue_full",
+        });
         let mut e = Self::new(
             StatusCode::SERVICE_UNAVAILABLE,
             "queue-full",

@@ -17,7 +17,7 @@ use serde_json::json;
 
 use super::keeper::StopReason;
 use super::{Worker, finish_stopped};
-use crate::compare::{ComparisonRow, compare};
+use crate::compare::{ComparisonRow, compare_counted};
 use crate::nav::{ControllerConfig, ControllerSpec};
 use crate::scenario::{Scenario, ScenarioSpec};
 use crate::store::ClaimedJob;
@@ -120,13 +120,15 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             if stop.load(Ordering::Acquire) {
                 return None;
             }
-            by_scenario.push(compare(
+            let (cells, steps) = compare_counted(
                 std::slice::from_ref(scenario),
                 &controllers,
                 &seeds,
                 max_steps,
                 &pool,
-            ));
+            );
+            crate::metrics::simulated_steps("comparison", steps);
+            by_scenario.push(cells);
         }
         // `compare` orders rows controller-major; keep that order overall.
         let mut rows = Vec::with_capacity(scenarios.len() * controllers.len());

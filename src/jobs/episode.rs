@@ -171,6 +171,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 .await;
         }
     };
+    crate::metrics::simulated_steps("episode", report.metrics.steps);
     match (report.outcome, flags.reason()) {
         (_, Some(StopReason::LeaseLost)) => {
             tracing::warn!(job_id = %id, "episode lease lost; leaving it to its new owner");

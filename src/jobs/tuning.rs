@@ -113,6 +113,9 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let fitness = fitness.with_cancel(Arc::clone(&flags.stop));
     let shared = Arc::new((ga, fitness));
     let generations = payload.config.generations;
+    // For the metrics: what this attempt has counted so far.
+    let mut steps_counted = 0u64;
+    let mut evaluations_counted = state.latest().map_or(0, |latest| latest.evaluations);
 
     while !shared.0.is_finished(&state) {
         if flags.should_stop() {
@@ -139,6 +142,9 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             }
         };
         state = next;
+        let steps = shared.1.steps_simulated();
+        crate::metrics::simulated_steps("tuning", steps - steps_counted);
+        steps_counted = steps;
         let stats = match result {
             Ok(stats) => stats,
             Err(StepError::Cancelled) => break,
@@ -147,6 +153,8 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 return worker.fail(&job, &format!("the GA failed: {e}")).await;
             }
         };
+        crate::metrics::tuning_evaluations(stats.evaluations.saturating_sub(evaluations_counted));
+        evaluations_counted = stats.evaluations;
         let saved = match serde_json::to_value(&state) {
             Ok(v) => v,
             Err(e) => {

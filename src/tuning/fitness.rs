@@ -19,7 +19,7 @@ use crate::ga::Fitness;
 use crate::nav::{GeneticFuzzy, NavigatorParams};
 use crate::scenario::Scenario;
 use crate::sim::{EpisodeReport, Outcome, run_episode};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// The score of one episode (see the module docs).
 pub fn episode_score(report: &EpisodeReport, initial_distance: f64) -> f64 {
@@ -51,6 +51,9 @@ pub struct NavigationFitness {
     max_steps: u64,
     base: NavigatorParams,
     cancel: Option<std::sync::Arc<AtomicBool>>,
+    /// Control cycles simulated by every evaluation so far (a count the
+    /// caller may read; it does not affect any score).
+    steps: AtomicU64,
 }
 
 impl NavigationFitness {
@@ -68,6 +71,7 @@ impl NavigationFitness {
             max_steps,
             base,
             cancel: None,
+            steps: AtomicU64::new(0),
         }
     }
 
@@ -99,11 +103,20 @@ impl NavigationFitness {
                 }
                 let mut controller = GeneticFuzzy::new(*params);
                 let report = run_episode(scenario, &mut controller, seed, self.max_steps, &mut ());
+                self.steps
+                    .fetch_add(report.metrics.steps, Ordering::Relaxed);
                 total += episode_score(&report, d0);
                 n += 1;
             }
         }
         if n == 0 { 0.0 } else { total / n as f64 }
+    }
+
+    /// Control cycles simulated by this fitness's episodes so far (for the
+    /// service's metrics; evaluations cut short by a cancel count the steps
+    /// they did).
+    pub fn steps_simulated(&self) -> u64 {
+        self.steps.load(Ordering::Relaxed)
     }
 
     /// The base parameters.
