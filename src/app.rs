@@ -14,7 +14,7 @@ use anyhow::Context;
 use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
 
-use crate::api::{AppState, router};
+use crate::api::{AppState, metrics_router, router};
 use crate::config::ServiceConfig;
 use crate::jobs::{Hub, Workers};
 use crate::store::Store;
@@ -22,6 +22,7 @@ use crate::store::Store;
 /// A running service.
 pub struct Service {
     addr: SocketAddr,
+    metrics_addr: Option<SocketAddr>,
     shutdown: CancellationToken,
     task: JoinHandle<anyhow::Result<()>>,
 }
@@ -37,6 +38,14 @@ impl Service {
             .await
             .with_context(|| format!("cannot listen on {}", config.listen))?;
         let addr = listener.local_addr()?;
+        let metrics_listener = match config.metrics_listen {
+            Some(listen) => Some(
+                tokio::net::TcpListener::bind(listen)
+                    .await
+                    .with_context(|| format!("cannot listen on {listen} (metrics)"))?,
+            ),
+            None => None,
+        };
         let shutdown = CancellationToken::new();
         let hub = Hub::new();
         let workers =
@@ -48,6 +57,10 @@ impl Service {
             shutdown: shutdown.clone(),
             workers_ready: workers.ready_flag(),
         };
+        crate::metrics::init();
+        let metrics_addr = metrics_listener
+            .map(|listener| serve_metrics(listener, &state))
+            .transpose()?;
         let app = router(state);
         let stop = shutdown.clone();
         let task = tokio::spawn(async move {
@@ -62,6 +75,7 @@ impl Service {
         tracing::info!(%addr, "serving");
         Ok(Service {
             addr,
+            metrics_addr,
             shutdown,
             task,
         })
@@ -70,6 +84,12 @@ impl Service {
     /// The bound address (the real port when 0 was asked for).
     pub fn addr(&self) -> SocketAddr {
         self.addr
+    }
+
+    /// The bound address of the metrics-only listener
+    /// ([`ServiceConfig::metrics_listen`]), if there is one.
+    pub fn metrics_addr(&self) -> Option<SocketAddr> {
+        self.metrics_addr
     }
 
     /// A token that stops the service when cancelled.
@@ -87,4 +107,25 @@ impl Service {
     pub async fn wait(self) -> anyhow::Result<()> {
         self.task.await.context("the server task panicked")?
     }
+}
+
+/// Serves `/metrics` alone on `listener` (`--metrics-listen`) until the
+/// service's token fires; returns the bound address.
+fn serve_metrics(
+    listener: tokio::net::TcpListener,
+    state: &AppState,
+) -> anyhow::Result<SocketAddr> {
+    let addr = listener.local_addr()?;
+    let app = metrics_router(state.clone());
+    let stop = state.shutdown.clone();
+    tokio::spawn(async move {
+        if let Err(e) = axum::serve(listener, app)
+            .with_graceful_shutdown(stop.cancelled_owned())
+            .await
+        {
+            tracing::error!(error = %e, "serving metrics failed");
+        }
+    });
+    tracing::info!(%addr, "serving metrics");
+    Ok(addr)
 }

@@ -16,6 +16,10 @@ pub struct ServiceConfig {
     pub database: PathBuf,
     /// Limits and pool sizes.
     pub limits: Limits,
+    /// A second address serving only `GET /metrics`, without auth (for a
+    /// scraper on a private network); `None` serves metrics on `listen` only.
+    /// Port 0 picks a free one ([`crate::app::Service::metrics_addr`]).
+    pub metrics_listen: Option<SocketAddr>,
 }
 
 /// Pool sizes, queue capacities and lease timing.

@@ -59,6 +59,7 @@ mod error;
 mod health;
 mod import;
 mod job_views;
+mod metrics;
 mod pagination;
 mod refine;
 mod scenarios;
@@ -70,6 +71,7 @@ pub use error::{
     ApiError, BodyReadTimeout, DEFAULT_BODY_READ_TIMEOUT, FieldProblem, Json, MAX_BODY_BYTES,
     PROBLEM_JSON, Problem,
 };
+pub use metrics::metrics_only as metrics_router;
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -145,6 +147,7 @@ impl From<JobStatus> for Status {
 fn api_routes() -> OpenApiRouter<AppState> {
     let mut routes = OpenApiRouter::with_openapi(docs::base())
         .merge(health::router())
+        .merge(metrics::router())
         .merge(scenarios::router())
         .merge(import::router())
         .merge(episodes::router())
@@ -252,6 +255,8 @@ pub fn router(state: AppState) -> Router {
         .layer(axum::Extension(body_read_timeout))
         .layer(Extension(Arc::new(cache::ReadCache::default())))
         .layer(middleware)
+        // Outermost: counts the status the client got, under the route template.
+        .layer(axum::middleware::from_fn(metrics::record))
         .with_state(state)
 }
 

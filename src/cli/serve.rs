@@ -52,6 +52,12 @@ pub struct ServeArgs {
     #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS", default_value_t = 30_000,
           value_parser = clap::value_parser!(u64).range(100..60_000))]
     body_read_timeout_ms: u64,
+    /// Also serve `GET /metrics` (Prometheus text) on this address, alone and
+    /// without auth: for a scraper on a private network (port 0 picks a free
+    /// port, printed as `metrics listening on ADDR`). `/metrics` on --listen
+    /// is served either way.
+    #[arg(long, env = "CULDESAC_METRICS_LISTEN")]
+    metrics_listen: Option<SocketAddr>,
 }
 
 fn init_tracing() {
@@ -96,6 +102,7 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
     let config = ServiceConfig {
         listen: args.listen,
         database: args.database,
+        metrics_listen: args.metrics_listen,
         limits: Limits {
             episode_workers: args.episode_workers.unwrap_or(defaults.episode_workers),
             tuning_workers: args.tuning_workers,
@@ -113,6 +120,9 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
     runtime.block_on(async {
         let service = Service::start(config).await?;
         println!("listening on {}", service.addr());
+        if let Some(addr) = service.metrics_addr() {
+            println!("metrics listening on {addr}");
+        }
         let stop = service.shutdown_token();
         tokio::spawn(async move {
             terminated().await;

@@ -38,6 +38,7 @@ pub async fn spawn_app_with(limits: Limits) -> TestApp {
         listen: "127.0.0.1:0".parse().unwrap(),
         database: dir.path().join("culdesac.db"),
         limits,
+        metrics_listen: None,
     };
     let service = Service::start(config).await.expect("service starts");
     TestApp {

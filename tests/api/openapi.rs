@@ -23,6 +23,7 @@ async fn the_openapi_document_lists_every_route_of_the_contract() {
     for path in [
         "/healthz",
         "/readyz",
+        "/metrics",
         "/v1/scenarios",
         "/v1/scenarios/{id}",
         "/v1/episodes",
