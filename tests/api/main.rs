@@ -13,6 +13,7 @@ mod episodes;
 mod errors;
 mod health;
 mod import;
+mod metrics;
 mod openapi;
 mod paging;
 mod restart;
