@@ -20,6 +20,7 @@ pub mod geometry;
 pub mod import;
 pub mod jobs;
 pub mod keys;
+pub mod metrics;
 pub mod nav;
 pub mod render;
 pub mod robot;

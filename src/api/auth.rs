@@ -141,7 +141,6 @@ pub async fn authenticate(
         Err(e) => return e.into_response(),
     };
     if caller.scope < needed {
-        // METRICS-TODO(forbidden_scope)
         return ApiError::forbidden(
             format!(
                 "this key has {} scope; the request needs {}",
@@ -224,7 +223,7 @@ fn check_rate(
     let now = Instant::now();
     if let (Some(buckets), Some(name)) = (&rate.per_key, &caller.owner.name) {
         buckets.take(name, now).map_err(|r| {
-            // METRICS-TODO(rate_limit_key)
+            crate::metrics::admission_refused("rate_limit_key");
             ApiError::too_many(
                 "rate-limited",
                 format!(
@@ -242,7 +241,7 @@ fn check_rate(
             return Ok(());
         }
         buckets.take(&ip.to_string(), now).map_err(|r| {
-            // METRICS-TODO(rate_limit_address)
+            crate::metrics::admission_refused("rate_limit_address");
             ApiError::too_many(
                 "rate-limited",
                 format!(

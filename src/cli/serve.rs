@@ -97,6 +97,12 @@ pub struct ServeArgs {
     /// behind a reverse proxy on the same host, all clients are loopback).
     #[arg(long, env = "CULDESAC_RATE_LIMIT_LOOPBACK")]
     rate_limit_loopback: bool,
+    /// Also serve `GET /metrics` (Prometheus text) on this address, alone and
+    /// without auth: for a scraper on a private network (port 0 picks a free
+    /// port, printed as `metrics listening on ADDR`). `/metrics` on --listen
+    /// is served either way.
+    #[arg(long, env = "CULDESAC_METRICS_LISTEN")]
+    metrics_listen: Option<SocketAddr>,
 }
 
 /// `0` is unlimited.
@@ -151,6 +157,7 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
     let config = ServiceConfig {
         listen: args.listen,
         database: args.database,
+        metrics_listen: args.metrics_listen,
         limits: Limits {
             episode_workers: args.episode_workers.unwrap_or(defaults.episode_workers),
             tuning_workers: args.tuning_workers,
@@ -189,6 +196,9 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
     runtime.block_on(async {
         let service = Service::start(config).await?;
         println!("listening on {}", service.addr());
+        if let Some(addr) = service.metrics_addr() {
+            println!("metrics listening on {addr}");
+        }
         let stop = service.shutdown_token();
         tokio::spawn(async move {
             terminated().await;

@@ -237,7 +237,7 @@ impl Store {
         payload: &Value,
         admission: &Admission<'_>,
     ) -> Result<Admitted, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("admit").await?;
         let active: i64 = sqlx::query_scalar(
             "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND status IN ('queued', 'running')",
         )

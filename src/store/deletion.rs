@@ -29,7 +29,7 @@ impl Store {
     /// trajectory. A queued or running job is [`Removal::InUse`] (cancel it
     /// first).
     pub async fn delete_job(&self, kind: JobKind, id: &str) -> Result<Removal, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("delete_job").await?;
         let status: Option<String> =
             sqlx::query_scalar("SELECT status FROM jobs WHERE id = $1 AND kind = $2")
                 .bind(id)
@@ -67,7 +67,7 @@ impl Store {
     }
 
     async fn delete_referenced(&self, table: &str, id: &str) -> Result<Removal, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("delete_referenced").await?;
         let exists: bool = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
             "SELECT EXISTS (SELECT 1 FROM {table} WHERE id = $1)"
         )))

@@ -83,7 +83,7 @@ impl Store {
         prefix: &str,
         hash: &str,
     ) -> Result<KeyRecord, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("insert_key").await?;
         let (id, created_at) = clock::new_row();
         let row = sqlx::query(
             "INSERT INTO api_keys (id, name, scope, prefix, hash, created_at)
@@ -139,7 +139,7 @@ impl Store {
     /// first time), `None` when nothing matches, and a conflict when a prefix
     /// matches several keys.
     pub async fn revoke_key(&self, id_or_prefix: &str) -> Result<Option<KeyRecord>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("revoke_key").await?;
         let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
             "SELECT {COLUMNS} FROM api_keys WHERE id = $1 OR prefix = $1"
         )))

@@ -87,6 +87,7 @@ mod lease;
 mod owners;
 mod page;
 mod scenarios;
+mod stats;
 mod trajectories;
 
 use std::path::Path;

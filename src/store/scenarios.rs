@@ -50,7 +50,7 @@ impl Store {
         name: Option<&str>,
         document: &Value,
     ) -> Result<ScenarioRecord, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("insert_scenario").await?;
         let (id, created_at) = clock::new_row();
         let row = sqlx::query(
             "INSERT INTO scenarios (id, name, document, created_at, owner, owner_key)
@@ -77,7 +77,7 @@ impl Store {
         owner: &Owner,
         scenarios: &[(Option<String>, Value)],
     ) -> Result<Vec<ScenarioRecord>, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.begin_write("insert_scenarios").await?;
         let mut now = None;
         let mut records = Vec::with_capacity(scenarios.len());
         for (name, document) in scenarios {
