@@ -16,6 +16,8 @@ pub struct ServiceConfig {
     pub database: PathBuf,
     /// Limits and pool sizes.
     pub limits: Limits,
+    /// Connection timeouts and caps, and CORS.
+    pub http: HttpConfig,
 }
 
 /// Pool sizes, queue capacities and lease timing.
@@ -74,4 +76,112 @@ impl Default for Limits {
             body_read_timeout: DEFAULT_BODY_READ_TIMEOUT,
         }
     }
+}
+
+/// How connections are held: timeouts, caps, and the browser origins allowed
+/// to call the API (see [`crate::app`] for what each one does).
+#[derive(Clone, Debug)]
+pub struct HttpConfig {
+    /// How long a request head may take: from accepting the connection, or
+    /// from the first byte after an idle keep-alive period, to the end of
+    /// the head. The connection is closed after it (no answer).
+    pub header_read_timeout: Duration,
+    /// How long a keep-alive connection may wait for its next request after
+    /// its last response ended, with no byte of a new request; closed after.
+    pub idle_timeout: Duration,
+    /// Connections served at once; at the cap the server stops accepting
+    /// until one ends (the kernel's listen backlog holds the rest).
+    pub max_connections: usize,
+    /// Connections from one client IP address at once; one more is closed
+    /// as soon as it is accepted.
+    pub max_connections_per_address: usize,
+    /// Origins (`scheme://host[:port]`, as checked by [`parse_cors_origin`])
+    /// allowed to call the API from a browser. Empty: no CORS headers at all.
+    pub cors_origins: Vec<String>,
+}
+
+/// Default header read timeout.
+pub const DEFAULT_HEADER_READ_TIMEOUT: Duration = Duration::from_secs(10);
+/// Default idle keep-alive timeout.
+pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+/// Default global connection cap.
+pub const DEFAULT_MAX_CONNECTIONS: usize = 1024;
+/// Default per-address connection cap.
+pub const DEFAULT_MAX_CONNECTIONS_PER_ADDRESS: usize = 256;
+
+impl Default for HttpConfig {
+    fn default() -> Self {
+        HttpConfig {
+            header_read_timeout: DEFAULT_HEADER_READ_TIMEOUT,
+            idle_timeout: DEFAULT_IDLE_TIMEOUT,
+            max_connections: DEFAULT_MAX_CONNECTIONS,
+            max_connections_per_address: DEFAULT_MAX_CONNECTIONS_PER_ADDRESS,
+            cors_origins: Vec::new(),
+        }
+    }
+}
+
+impl HttpConfig {
+    /// Checks every field; the error says which one is wrong and why.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.header_read_timeout.is_zero() {
+            return Err("the header read timeout must be positive".into());
+        }
+        if self.idle_timeout.is_zero() {
+            return Err("the idle timeout must be positive".into());
+        }
+        if self.max_connections == 0 || self.max_connections > u32::MAX as usize {
+            return Err(format!(
+                "max connections must be 1 to {}, not {}",
+                u32::MAX,
+                self.max_connections
+            ));
+        }
+        if self.max_connections_per_address == 0 {
+            return Err("max connections per address must be at least 1".into());
+        }
+        for origin in &self.cors_origins {
+            parse_cors_origin(origin)?;
+        }
+        Ok(())
+    }
+}
+
+/// Reads one `--cors-origin`: `http` or `https`, `://`, a host and an
+/// optional port, nothing else (no path, not even `/`, no user, query or
+/// fragment) — exactly what a browser sends in `Origin`. Returns it with the
+/// scheme and host lowercased (as browsers send them).
+pub fn parse_cors_origin(origin: &str) -> Result<String, String> {
+    let bad = |why: &str| {
+        Err(format!(
+            "{origin:?} is not a CORS origin ({why}); write scheme://host[:port], e.g. https://app.example.com or http://localhost:3000"
+        ))
+    };
+    let Some((scheme, authority)) = origin.split_once("://") else {
+        return bad("no scheme://");
+    };
+    let scheme = scheme.to_ascii_lowercase();
+    if scheme != "http" && scheme != "https" {
+        return bad("the scheme must be http or https");
+    }
+    if authority.is_empty() {
+        return bad("no host");
+    }
+    if authority.contains(['/', '?', '#']) {
+        return bad("an origin has no path, query or fragment, not even a trailing /");
+    }
+    if authority.contains('@') {
+        return bad("an origin has no user");
+    }
+    let uri: axum::http::uri::Authority = match authority.parse() {
+        Ok(uri) => uri,
+        Err(_) => return bad("not a valid host[:port]"),
+    };
+    if uri.host().is_empty() {
+        return bad("no host");
+    }
+    if authority.ends_with(':') {
+        return bad("an empty port");
+    }
+    Ok(format!("{scheme}://{}", authority.to_ascii_lowercase()))
 }

@@ -223,6 +223,7 @@ pub fn router(state: AppState) -> Router {
                         .unwrap_or("-");
                     tracing::info_span!(
                         "request",
+                        client = %request.extensions().get::<axum::extract::ConnectInfo<std::net::SocketAddr>>().map_or("-".to_owned(), |c| c.0.to_string()),
                         method = %request.method(),
                         uri = %request.uri(),
                         request_id = %request_id,

@@ -12,7 +12,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Args;
 use culdesac::app::Service;
-use culdesac::config::{Limits, ServiceConfig};
+use culdesac::config::{HttpConfig, Limits, ServiceConfig};
 use tracing_subscriber::EnvFilter;
 
 #[derive(Debug, Args)]
@@ -52,6 +52,39 @@ pub struct ServeArgs {
     #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS", default_value_t = 30_000,
           value_parser = clap::value_parser!(u64).range(100..60_000))]
     body_read_timeout_ms: u64,
+    /// How long a request head may take to arrive, milliseconds: from the
+    /// accept, or from its first byte after an idle keep-alive wait, to its
+    /// end. The connection is closed after it (silent and header-dribbling
+    /// clients hold a connection at most this long).
+    #[arg(long, env = "CULDESAC_HEADER_READ_TIMEOUT_MS", default_value_t = 10_000,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    header_read_timeout_ms: u64,
+    /// How long a keep-alive connection may wait for its next request after
+    /// its last response, milliseconds; closed after. Requests in flight
+    /// (SSE streams too) are never cut.
+    #[arg(long, env = "CULDESAC_IDLE_TIMEOUT_MS", default_value_t = 60_000,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    idle_timeout_ms: u64,
+    /// Connections served at once; at the cap the server stops accepting
+    /// until one ends (the kernel's listen backlog holds the rest).
+    #[arg(long, env = "CULDESAC_MAX_CONNECTIONS", default_value_t = culdesac::config::DEFAULT_MAX_CONNECTIONS as u64,
+          value_parser = clap::value_parser!(u64).range(1..=u32::MAX as u64))]
+    max_connections: u64,
+    /// Connections from one client IP address at once; one more is closed
+    /// as soon as it is accepted.
+    #[arg(long, env = "CULDESAC_MAX_CONNECTIONS_PER_ADDRESS", default_value_t = culdesac::config::DEFAULT_MAX_CONNECTIONS_PER_ADDRESS as u64,
+          value_parser = clap::value_parser!(u64).range(1..=u32::MAX as u64))]
+    max_connections_per_address: u64,
+    /// A browser origin allowed to call the API (CORS), `scheme://host[:port]`;
+    /// repeat it, or give a comma-separated list. None (the default): no CORS
+    /// headers at all, browsers refuse cross-origin calls.
+    #[arg(long = "cors-origin", value_name = "ORIGIN", env = "CULDESAC_CORS_ORIGINS",
+          value_delimiter = ',', value_parser = parse_origin)]
+    cors_origins: Vec<String>,
+}
+
+fn parse_origin(origin: &str) -> Result<String, String> {
+    culdesac::config::parse_cors_origin(origin.trim())
 }
 
 fn init_tracing() {
@@ -107,6 +140,13 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
             lease: Duration::from_millis(args.lease_ms.max(100)),
             body_read_timeout: Duration::from_millis(args.body_read_timeout_ms),
             ..defaults
+        },
+        http: HttpConfig {
+            header_read_timeout: Duration::from_millis(args.header_read_timeout_ms),
+            idle_timeout: Duration::from_millis(args.idle_timeout_ms),
+            max_connections: args.max_connections as usize,
+            max_connections_per_address: args.max_connections_per_address as usize,
+            cors_origins: args.cors_origins,
         },
     };
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;

@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use culdesac::app::Service;
-use culdesac::config::{Limits, ServiceConfig};
+use culdesac::config::{HttpConfig, Limits, ServiceConfig};
 use futures::StreamExt;
 use serde_json::{Value, json};
 use tempfile::TempDir;
@@ -33,11 +33,16 @@ pub async fn spawn_app() -> TestApp {
 }
 
 pub async fn spawn_app_with(limits: Limits) -> TestApp {
+    spawn_app_with_http(limits, HttpConfig::default()).await
+}
+
+pub async fn spawn_app_with_http(limits: Limits, http: HttpConfig) -> TestApp {
     let dir = tempfile::tempdir().expect("temporary directory");
     let config = ServiceConfig {
         listen: "127.0.0.1:0".parse().unwrap(),
         database: dir.path().join("culdesac.db"),
         limits,
+        http,
     };
     let service = Service::start(config).await.expect("service starts");
     TestApp {

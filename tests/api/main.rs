@@ -7,6 +7,7 @@ mod helpers;
 mod caching;
 mod comparisons;
 mod concurrency;
+mod connections;
 mod contract;
 mod controllers;
 mod episodes;

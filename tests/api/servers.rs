@@ -23,6 +23,7 @@ impl Server {
             listen: "127.0.0.1:0".parse().unwrap(),
             database: database.to_owned(),
             limits,
+            http: Default::default(),
         })
         .await
         .expect("service starts");
