@@ -41,7 +41,14 @@ use super::episodes::{find_job, from_job};
 use super::error::{ApiError, Problem};
 use crate::jobs::{CHUNK_SAMPLES, EpisodePayload, Hub};
 use crate::sim::{MAX_STEPS, Sample};
-use crate::store::{Chunk, MAX_CHUNKS_PER_READ};
+use crate::store::Chunk;
+
+/// Chunks read per query while streaming a trajectory or drawing its plot:
+/// 16 × 256 samples, about 1.2 MB of stored lines. Reading the store's
+/// maximum (1024 chunks, ~80 MB for a 1,000,000-sample episode) at a time
+/// held that much per concurrent answer: 16 concurrent GETs peaked 1.5 GB
+/// above idle (docs/BENCHMARKS.md, "Connections and memory").
+const CHUNKS_PER_READ: u32 = 16;
 
 /// `application/x-ndjson`: one JSON object per line.
 pub const NDJSON: &str = "application/x-ndjson";
@@ -381,7 +388,7 @@ async fn get_trajectory(
 async fn chunks_from(state: &AppState, id: &str, from_seq: i64) -> Result<Vec<Chunk>, ()> {
     state
         .store
-        .trajectory_chunks(id, from_seq, MAX_CHUNKS_PER_READ)
+        .trajectory_chunks(id, from_seq, CHUNKS_PER_READ)
         .await
         .map_err(|e| tracing::error!(job_id = %id, error = %e, "reading chunks failed"))
 }
@@ -443,7 +450,7 @@ async fn stream_body(
         let Ok(chunks) = chunks_from(&state, &id, seq).await else {
             return; // the client sees a truncated body rather than a lie
         };
-        let done = chunks.len() < MAX_CHUNKS_PER_READ as usize;
+        let done = chunks.len() < CHUNKS_PER_READ as usize;
         for chunk in chunks {
             seq = chunk.seq + 1;
             let bytes = if format == Format::Ndjson && view == View::ALL {
@@ -527,7 +534,7 @@ async fn stream_events(
             let Ok(chunks) = chunks_from(&state, &id, from_seq).await else {
                 return;
             };
-            exhausted = chunks.len() < MAX_CHUNKS_PER_READ as usize;
+            exhausted = chunks.len() < CHUNKS_PER_READ as usize;
             for chunk in chunks {
                 let base = u64::try_from(chunk.seq).unwrap_or(0) * CHUNK_SAMPLES as u64;
                 let mut tail = None;
@@ -640,9 +647,9 @@ async fn get_plot(
     loop {
         let chunks = state
             .store
-            .trajectory_chunks(&id, seq, MAX_CHUNKS_PER_READ)
+            .trajectory_chunks(&id, seq, CHUNKS_PER_READ)
             .await?;
-        let done = chunks.len() < MAX_CHUNKS_PER_READ as usize;
+        let done = chunks.len() < CHUNKS_PER_READ as usize;
         for chunk in chunks {
             seq = chunk.seq + 1;
             for line in lines(&chunk.bytes) {
