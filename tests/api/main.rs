@@ -8,6 +8,7 @@ mod access;
 mod caching;
 mod comparisons;
 mod concurrency;
+mod connections;
 mod contract;
 mod controllers;
 mod episodes;

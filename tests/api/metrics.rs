@@ -495,10 +495,7 @@ async fn a_process_of_its_own_counts_exactly_what_it_was_asked_and_simulated() {
     // One admission transaction, one claim that found it (a claim runs
     // BEGIN IMMEDIATE only when a job is queued).
     assert_eq!(
-        after.count(
-            "culdesac_db_wait_seconds_count",
-            &[("what", "admit")]
-        ),
+        after.count("culdesac_db_wait_seconds_count", &[("what", "admit")]),
         1.0
     );
     assert!(after.count("culdesac_db_wait_seconds_count", &[("what", "claim")]) >= 1.0);

@@ -24,6 +24,7 @@ impl Server {
             database: database.to_owned(),
             limits,
             metrics_listen: None,
+            http: Default::default(),
         })
         .await
         .expect("service starts");
