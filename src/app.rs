@@ -14,15 +14,17 @@ use anyhow::Context;
 use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
 
-use crate::api::{AppState, router};
+use crate::api::{AppState, ReadCache, router};
 use crate::config::ServiceConfig;
 use crate::jobs::{Hub, Workers};
+use crate::retention::Retention;
 use crate::store::Store;
 
 /// A running service.
 pub struct Service {
     addr: SocketAddr,
     shutdown: CancellationToken,
+    retention: Retention,
     task: JoinHandle<anyhow::Result<()>>,
 }
 
@@ -41,12 +43,23 @@ impl Service {
         let hub = Hub::new();
         let workers =
             Workers::start(store.clone(), hub.clone(), &config.limits, shutdown.clone()).await?;
+        let reads = Arc::new(ReadCache::default());
+        let evict = Arc::clone(&reads);
+        let retention = Retention::new(
+            store.clone(),
+            Arc::new(move |ids: &[String]| ids.iter().for_each(|id| evict.evict(id))),
+        );
+        let retention_task = config
+            .limits
+            .retention
+            .map(|keep| retention.clone().spawn(keep, shutdown.clone()));
         let state = AppState {
             store: store.clone(),
             hub,
             limits: Arc::new(config.limits.clone()),
             shutdown: shutdown.clone(),
             workers_ready: workers.ready_flag(),
+            reads,
         };
         let app = router(state);
         let stop = shutdown.clone();
@@ -55,6 +68,9 @@ impl Service {
                 .with_graceful_shutdown(stop.cancelled_owned())
                 .await;
             workers.join().await;
+            if let Some(task) = retention_task {
+                let _ = task.await;
+            }
             store.close().await;
             tracing::info!("stopped");
             served.context("serving failed")
@@ -63,6 +79,7 @@ impl Service {
         Ok(Service {
             addr,
             shutdown,
+            retention,
             task,
         })
     }
@@ -70,6 +87,13 @@ impl Service {
     /// The bound address (the real port when 0 was asked for).
     pub fn addr(&self) -> SocketAddr {
         self.addr
+    }
+
+    /// Its retention (deleting finished jobs, evicting them from the read
+    /// cache): [`Retention::run_once`] runs a pass now, whether or not
+    /// `Limits::retention` runs them periodically.
+    pub fn retention(&self) -> &Retention {
+        &self.retention
     }
 
     /// A token that stops the service when cancelled.

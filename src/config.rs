@@ -45,6 +45,14 @@ pub struct Limits {
     /// than the 60 s handler timeout ([`crate::api::REQUEST_TIMEOUT`]), which
     /// answers 503 instead.
     pub body_read_timeout: Duration,
+    /// The most trajectory samples stored for one episode (at least 2). An
+    /// episode whose step limit could make more stores every k-th sample
+    /// and its last one, and says so (`stored_every`); see
+    /// [`crate::jobs::stored_stride`].
+    pub max_stored_samples: u64,
+    /// How long finished jobs (completed, failed, cancelled) are kept after
+    /// they finished; `None` keeps them forever. See [`crate::retention`].
+    pub retention: Option<Duration>,
 }
 
 /// Default capacity of the episode queue.
@@ -55,6 +63,10 @@ pub const DEFAULT_TUNING_QUEUE: u64 = 16;
 pub const DEFAULT_COMPARISON_QUEUE: u64 = 16;
 /// Default lease.
 pub const DEFAULT_LEASE: Duration = Duration::from_secs(15);
+/// Default cap on the samples stored per episode: about 30 MB of NDJSON
+/// (some 300 bytes a sample), and every episode of up to 99 999 steps —
+/// more than three times the default step limit — stored whole.
+pub const DEFAULT_MAX_STORED_SAMPLES: u64 = 100_000;
 /// Default body read timeout.
 pub const DEFAULT_BODY_READ_TIMEOUT: Duration = crate::api::DEFAULT_BODY_READ_TIMEOUT;
 
@@ -72,6 +84,8 @@ impl Default for Limits {
             lease: DEFAULT_LEASE,
             retry_after_secs: 2,
             body_read_timeout: DEFAULT_BODY_READ_TIMEOUT,
+            max_stored_samples: DEFAULT_MAX_STORED_SAMPLES,
+            retention: None,
         }
     }
 }

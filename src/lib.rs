@@ -21,6 +21,7 @@ pub mod import;
 pub mod jobs;
 pub mod nav;
 pub mod render;
+pub mod retention;
 pub mod robot;
 pub mod scenario;
 pub mod shortest;

@@ -1084,3 +1084,286 @@ fn job_kinds_and_statuses_round_trip_through_their_stored_names() {
     assert_eq!(JobKind::from_name("Episode"), None);
     assert!(JobStatus::Cancelled.is_terminal() && !JobStatus::Running.is_terminal());
 }
+
+// ------------------------------------------------------------------ retention
+
+/// How a job of the retention tests ends.
+#[derive(Clone, Copy)]
+enum End {
+    Complete,
+    Fail,
+    AcknowledgeCancel,
+}
+
+/// Enqueues a job, claims it (nothing else may be queued), gives it `chunks`
+/// trajectory chunks of `chunk_bytes` bytes, two events and a checkpoint,
+/// and ends it.
+async fn finished_job(
+    store: &Store,
+    kind: JobKind,
+    end: End,
+    chunks: i64,
+    chunk_bytes: usize,
+) -> String {
+    let id = enqueue(store, kind, 0).await;
+    let job = store.claim(&[kind], "w", LONG).await.unwrap().unwrap();
+    assert_eq!(job.record.id, id);
+    let t = &job.lease_token;
+    let bytes = vec![b'x'; chunk_bytes];
+    for seq in 0..chunks {
+        assert!(
+            store
+                .append_trajectory_chunk(&id, t, 1, seq, 1, &bytes)
+                .await
+                .unwrap()
+        );
+    }
+    store
+        .checkpoint_generation(
+            &id,
+            t,
+            &json!({ "g": 1 }),
+            &json!({ "p": [1.0] }),
+            &json!({}),
+        )
+        .await
+        .unwrap()
+        .unwrap();
+    store.append_event(&id, "note", &json!({})).await.unwrap();
+    let ended = match end {
+        End::Complete => store.complete(&id, t, &json!({ "ok": true })).await,
+        End::Fail => store.fail(&id, t, "boom").await,
+        End::AcknowledgeCancel => {
+            store.request_cancel(&id).await.unwrap();
+            store.acknowledge_cancel(&id, t).await
+        }
+    };
+    assert!(ended.unwrap());
+    id
+}
+
+/// Rows of `table` that belong to `id` (the API cannot see rows of a
+/// deleted job, which is the point).
+async fn rows_of(pool: &SqlitePool, table: &str, id: &str) -> i64 {
+    let sql = match table {
+        "trajectory_chunks" => "SELECT COUNT(*) FROM trajectory_chunks WHERE job_id = $1",
+        "trajectories" => "SELECT COUNT(*) FROM trajectories WHERE job_id = $1",
+        "job_events" => "SELECT COUNT(*) FROM job_events WHERE job_id = $1",
+        "job_checkpoints" => "SELECT COUNT(*) FROM job_checkpoints WHERE job_id = $1",
+        other => panic!("no job table {other}"),
+    };
+    sqlx::query_scalar(sql)
+        .bind(id)
+        .fetch_one(pool)
+        .await
+        .expect("count query")
+}
+
+/// Waits until the millisecond clock has moved on, so the next timestamp
+/// sorts strictly after the previous one.
+async fn next_millisecond() {
+    tokio::time::sleep(Duration::from_millis(3)).await;
+}
+
+#[tokio::test]
+async fn retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows() {
+    let (dir, store) = fresh().await;
+    let pool = raw(&dir).await;
+    let scenario = store
+        .insert_scenario(Some("kept"), &json!({ "obstacles": [] }))
+        .await
+        .unwrap();
+    let completed = finished_job(&store, JobKind::Episode, End::Complete, 3, 10).await;
+    let failed = finished_job(&store, JobKind::Episode, End::Fail, 2, 10).await;
+    let cancelled = finished_job(&store, JobKind::Episode, End::AcknowledgeCancel, 1, 10).await;
+    let queued_then_cancelled = enqueue(&store, JobKind::Episode, 1).await;
+    store.request_cancel(&queued_then_cancelled).await.unwrap();
+    // A tuning job that made a controller.
+    let tuning = enqueue(&store, JobKind::Tuning, 0).await;
+    let job = store
+        .claim(&[JobKind::Tuning], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    let controller = store
+        .complete_tuning(
+            &tuning,
+            &job.lease_token,
+            &json!({}),
+            &NewController {
+                kind: "genetic_fuzzy".into(),
+                params: json!({}),
+                source: json!({ "tuning_job": tuning }),
+            },
+        )
+        .await
+        .unwrap()
+        .unwrap();
+    // Queued and running jobs, older than the cutoff too.
+    let running = enqueue(&store, JobKind::Episode, 2).await;
+    let running_job = store
+        .claim(&[JobKind::Episode], "w", LONG)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(running_job.record.id, running);
+    store
+        .append_trajectory_chunk(&running, &running_job.lease_token, 1, 0, 1, b"r\n")
+        .await
+        .unwrap();
+    let queued = enqueue(&store, JobKind::Episode, 3).await;
+    // Even with a finish time (which they never have) they are not finished.
+    sqlx::query("UPDATE jobs SET finished_at = '2000-01-01T00:00:00.000Z' WHERE id IN ($1, $2)")
+        .bind(&running)
+        .bind(&queued)
+        .execute(&pool)
+        .await
+        .unwrap();
+
+    next_millisecond().await;
+    let cutoff = culdesac::store::timestamp_before(Duration::ZERO);
+    next_millisecond().await;
+    let recent = {
+        // A tuning job: the queued episode is not claimed instead.
+        let recent = enqueue(&store, JobKind::Tuning, 4).await;
+        let job = store
+            .claim(&[JobKind::Tuning], "w", LONG)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(job.record.id, recent);
+        store
+            .complete(&recent, &job.lease_token, &json!({}))
+            .await
+            .unwrap();
+        recent
+    };
+    assert!(
+        store
+            .get_job(&recent)
+            .await
+            .unwrap()
+            .unwrap()
+            .finished_at
+            .unwrap()
+            > cutoff
+    );
+
+    // Batches of 2, oldest first.
+    let mut first = store.delete_finished_before(&cutoff, 2).await.unwrap();
+    first.sort();
+    let mut oldest = vec![completed.clone(), failed.clone()];
+    oldest.sort();
+    assert_eq!(first, oldest);
+    let mut rest = store.delete_finished_before(&cutoff, 500).await.unwrap();
+    rest.sort();
+    let mut expected = vec![
+        cancelled.clone(),
+        queued_then_cancelled.clone(),
+        tuning.clone(),
+    ];
+    expected.sort();
+    assert_eq!(rest, expected);
+    assert_eq!(
+        store.delete_finished_before(&cutoff, 500).await.unwrap(),
+        Vec::<String>::new()
+    );
+
+    for id in [
+        &completed,
+        &failed,
+        &cancelled,
+        &queued_then_cancelled,
+        &tuning,
+    ] {
+        assert_eq!(store.get_job(id).await.unwrap(), None, "{id} deleted");
+        assert_eq!(store.list_events(id, None).await.unwrap(), vec![]);
+        for table in [
+            "trajectory_chunks",
+            "trajectories",
+            "job_events",
+            "job_checkpoints",
+        ] {
+            assert_eq!(rows_of(&pool, table, id).await, 0, "{table} of {id}");
+        }
+    }
+    for id in [&running, &queued, &recent] {
+        assert!(store.get_job(id).await.unwrap().is_some(), "{id} kept");
+    }
+    assert_eq!(
+        store
+            .trajectory_chunks(&running, 0, 10)
+            .await
+            .unwrap()
+            .len(),
+        1
+    );
+    assert_eq!(
+        store.get_controller(&controller.id).await.unwrap(),
+        Some(controller),
+        "the tuning job's controller stays"
+    );
+    assert_eq!(
+        store.get_scenario(&scenario.id).await.unwrap(),
+        Some(scenario)
+    );
+    // A batch of 0 is read as 1; a cutoff before everything deletes nothing.
+    let later = culdesac::store::timestamp_before(Duration::ZERO);
+    assert_eq!(
+        store
+            .delete_finished_before("2000-01-01T00:00:00.000Z", 9)
+            .await
+            .unwrap()
+            .len(),
+        0
+    );
+    assert_eq!(
+        store.delete_finished_before(&later, 0).await.unwrap(),
+        vec![recent]
+    );
+}
+
+#[tokio::test]
+async fn a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job() {
+    let (dir, store) = fresh().await;
+    let pool = raw(&dir).await;
+    // Three jobs of just over half the budget each: one per batch.
+    let chunk = 1024 * 1024;
+    let chunks = culdesac::store::MAX_DELETE_BYTES / chunk as i64 / 2 + 1;
+    let mut ids = Vec::new();
+    for _ in 0..3 {
+        ids.push(finished_job(&store, JobKind::Episode, End::Complete, chunks, chunk).await);
+    }
+    let small = finished_job(&store, JobKind::Episode, End::Complete, 1, 10).await;
+    next_millisecond().await;
+    let cutoff = culdesac::store::timestamp_before(Duration::ZERO);
+    assert_eq!(
+        store.delete_finished_before(&cutoff, 500).await.unwrap(),
+        vec![ids[0].clone()]
+    );
+    assert_eq!(
+        store.delete_finished_before(&cutoff, 500).await.unwrap(),
+        vec![ids[1].clone()]
+    );
+    // The last large one and the small one fit together.
+    let mut last = store.delete_finished_before(&cutoff, 500).await.unwrap();
+    last.sort();
+    let mut expected = vec![ids[2].clone(), small];
+    expected.sort();
+    assert_eq!(last, expected);
+    assert_eq!(
+        count(&pool, "SELECT COUNT(*) FROM trajectory_chunks").await,
+        0
+    );
+    assert_eq!(count(&pool, "SELECT COUNT(*) FROM jobs").await, 0);
+}
+
+#[test]
+fn retention_cutoffs_are_stored_timestamps() {
+    let now = culdesac::store::timestamp_before(Duration::ZERO);
+    let day = culdesac::store::timestamp_before(Duration::from_secs(86_400));
+    assert_eq!(now.len(), "2026-12-13T19:10:00.123Z".len());
+    assert!(day < now);
+    let forever = culdesac::store::timestamp_before(Duration::MAX);
+    assert_eq!(forever, "0000-01-01T00:00:00.000Z");
+}

@@ -5,7 +5,7 @@
 //!
 //! Only a **completed** episode is immutable: its row, its trajectory and its
 //! picture never change again (a completed job is never claimed, requeued or
-//! failed; nothing deletes it). Its `GET /v1/episodes/{id}`, every
+//! failed; deleting it evicts it here, see below). Its `GET /v1/episodes/{id}`, every
 //! representation of its trajectory and its `plot.svg` carry a strong `ETag`
 //! and `Cache-Control: private, max-age=31536000, immutable` (`private`
 //! because issue 11 will make resources belong to an API key), and answer an
@@ -39,8 +39,14 @@
 //! overhead), bodies over [`MAX_ENTRY_BYTES`] are not kept, and the least
 //! recently used entries go first. Trajectories are not cached: they are
 //! streamed from the store.
+//!
+//! Deleting a completed episode (retention, see [`crate::retention`]) calls
+//! [`ReadCache::evict`] after the deletion committed. The id is also
+//! remembered (the last [`TOMBSTONES`] evicted ids), and a remembered id is
+//! never inserted again: a read that loaded the episode just before it was
+//! deleted cannot put it back. (Ids are never reused.)
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::sync::{Arc, Mutex};
 
 use axum::body::{Body, Bytes};
@@ -65,6 +71,8 @@ pub const MAX_ENTRY_BYTES: usize = 1024 * 1024;
 /// Bookkeeping counted per entry on top of its bytes (map slots, the key
 /// twice, the `Bytes` and `Arc` headers).
 const ENTRY_OVERHEAD: usize = 160;
+/// How many evicted ids the cache remembers, refusing to insert them again.
+pub const TOMBSTONES: usize = 4096;
 /// The content codings the compression layer may apply.
 const CODINGS: [&str; 4] = ["gzip", "br", "zstd", "deflate"];
 
@@ -103,6 +111,9 @@ struct Lru {
     order: BTreeMap<u64, Key>,
     tick: u64,
     bytes: usize,
+    /// Evicted ids, oldest first, at most [`TOMBSTONES`]; and as a set.
+    gone: VecDeque<Arc<str>>,
+    gone_set: HashSet<Arc<str>>,
 }
 
 /// A byte-bounded LRU map of completed episodes' bodies (see the module
@@ -162,6 +173,9 @@ impl ReadCache {
         }
         let key: Key = (kind, Arc::from(id));
         let mut lru = self.lock();
+        if lru.gone_set.contains(id) {
+            return;
+        }
         if let Some(old) = lru.map.remove(&key) {
             lru.order.remove(&old.tick);
             lru.bytes -= old.cost;
@@ -179,6 +193,27 @@ impl ReadCache {
         lru.order.insert(tick, key.clone());
         lru.map.insert(key, Slot { value, tick, cost });
         lru.bytes += cost;
+    }
+
+    /// Drops every entry of `id` (a deleted episode) and refuses to keep it
+    /// again.
+    pub fn evict(&self, id: &str) {
+        let id: Arc<str> = Arc::from(id);
+        let mut lru = self.lock();
+        for kind in [Kind::Episode, Kind::Plot] {
+            if let Some(slot) = lru.map.remove(&(kind, Arc::clone(&id))) {
+                lru.order.remove(&slot.tick);
+                lru.bytes -= slot.cost;
+            }
+        }
+        if lru.gone_set.insert(Arc::clone(&id)) {
+            lru.gone.push_back(id);
+            while lru.gone.len() > TOMBSTONES {
+                if let Some(old) = lru.gone.pop_front() {
+                    lru.gone_set.remove(&old);
+                }
+            }
+        }
     }
 
     /// Entries and bytes held.
@@ -363,6 +398,32 @@ mod tests {
         assert!(n == 3 && bytes <= 3 * entry);
         cache.insert(Kind::Episode, "e", cached(&"y".repeat(2001)));
         assert!(cache.get(Kind::Episode, "e").is_none(), "too large to keep");
+    }
+
+    #[test]
+    fn an_evicted_episode_is_gone_and_cannot_be_put_back() {
+        let cache = ReadCache::new(1 << 20, 1 << 16);
+        cache.insert(Kind::Episode, "a", cached("body of a"));
+        cache.insert(Kind::Plot, "a", cached("<svg/>"));
+        cache.insert(Kind::Episode, "b", cached("body of b"));
+        cache.evict("a");
+        assert!(cache.get(Kind::Episode, "a").is_none());
+        assert!(cache.get(Kind::Plot, "a").is_none());
+        assert!(cache.get(Kind::Episode, "b").is_some());
+        let (n, bytes) = cache.usage();
+        assert_eq!(n, 1);
+        let b = 9 + 34 + 3 + 2 + ENTRY_OVERHEAD;
+        assert_eq!(bytes, b, "the evicted entries' bytes are released");
+        // A read that loaded "a" before it was deleted cannot re-insert it.
+        cache.insert(Kind::Episode, "a", cached("body of a"));
+        assert!(cache.get(Kind::Episode, "a").is_none());
+        // Tombstones are bounded: the oldest are forgotten.
+        for i in 0..TOMBSTONES {
+            cache.evict(&format!("x{i}"));
+        }
+        cache.insert(Kind::Episode, "a", cached("body of a"));
+        assert!(cache.get(Kind::Episode, "a").is_some());
+        assert_eq!(cache.lock().gone.len(), TOMBSTONES);
     }
 
     #[test]

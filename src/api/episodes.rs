@@ -75,8 +75,17 @@ pub struct Episode {
     pub outcome: Option<Outcome>,
     /// Summary numbers; `null` until completed.
     pub metrics: Option<Metrics>,
-    /// Samples in the trajectory; `null` until completed.
+    /// Samples stored in the trajectory (every `stored_every`-th of the
+    /// run, and its last); `null` until completed.
     pub samples: Option<u64>,
+    /// 1 when the trajectory holds every sample of the run. Above 1, the
+    /// server's cap on stored samples (`serve --max-stored-samples`) applied:
+    /// the trajectory holds samples 0, k, 2k, … of the run (k =
+    /// `stored_every`) and always its last one, and trajectory indices
+    /// (`every`, SSE ids) count stored samples. `outcome` and `metrics` are
+    /// those of the whole run.
+    #[schema(minimum = 1)]
+    pub stored_every: u64,
     /// The scenario's id, when it was named by id.
     pub scenario_id: Option<String>,
     /// The scenario's name, if it has one.
@@ -124,6 +133,7 @@ pub(super) fn from_job(job: &JobRecord) -> Result<Episode, ApiError> {
         outcome: result.as_ref().and_then(|r| r.outcome),
         metrics: result.as_ref().map(|r| r.metrics),
         samples: result.as_ref().map(|r| r.samples),
+        stored_every: payload.stored_every,
         scenario_id: payload.scenario_id,
         scenario_name: payload.scenario.name,
         controller_id: payload.controller_id,
@@ -242,6 +252,7 @@ async fn create_episode(
         controller_id: request.controller_id,
         seed: request.seed.unwrap_or(0),
         max_steps,
+        stored_every: crate::jobs::stored_stride(max_steps, state.limits.max_stored_samples),
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;

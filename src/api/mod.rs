@@ -28,6 +28,8 @@
 //! | non-streaming request time | 60 s (503) |
 //! | `cursor` | what a list handed out: 1–256 characters of `A–Z a–z 0–9 _ -`, checked (400) |
 //! | completed episodes kept in memory | 32 MiB of bodies, each ≤ 1 MiB (see `cache.rs`) |
+//! | samples stored per episode | 100 000 by default (then every k-th and the last, `stored_every` = k); `Limits::max_stored_samples`, `serve --max-stored-samples` |
+//! | finished jobs kept | forever by default; `Limits::retention`, `serve --retention-days` (1–36 500) deletes them that long after they finished |
 //!
 //! # Problems
 //!
@@ -65,6 +67,7 @@ mod scenarios;
 mod trajectory;
 mod tuning;
 
+pub use cache::ReadCache;
 pub use docs::{openapi, openapi_json};
 pub use error::{
     ApiError, BodyReadTimeout, DEFAULT_BODY_READ_TIMEOUT, FieldProblem, Json, MAX_BODY_BYTES,
@@ -111,6 +114,9 @@ pub struct AppState {
     pub shutdown: CancellationToken,
     /// Whether the worker loops run.
     pub workers_ready: Arc<AtomicBool>,
+    /// Completed episodes' bodies in memory; whatever deletes an episode
+    /// calls [`ReadCache::evict`] once the deletion committed.
+    pub reads: Arc<ReadCache>,
 }
 
 /// A job's status on the wire.
@@ -250,7 +256,7 @@ pub fn router(state: AppState) -> Router {
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(axum::Extension(body_read_timeout))
-        .layer(Extension(Arc::new(cache::ReadCache::default())))
+        .layer(Extension(Arc::clone(&state.reads)))
         .layer(middleware)
         .with_state(state)
 }

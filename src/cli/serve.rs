@@ -52,6 +52,22 @@ pub struct ServeArgs {
     #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS", default_value_t = 30_000,
           value_parser = clap::value_parser!(u64).range(100..60_000))]
     body_read_timeout_ms: u64,
+    /// The most trajectory samples stored per episode, at least 2. An
+    /// episode whose max_steps could make more stores every k-th sample and
+    /// its last (k = ceil((max_steps + 1) / (N - 1)), its `stored_every`);
+    /// outcome and metrics still cover the whole run. The default keeps every
+    /// episode of up to 99 999 steps whole (about 30 MB at most).
+    #[arg(long, env = "CULDESAC_MAX_STORED_SAMPLES",
+          default_value_t = culdesac::config::DEFAULT_MAX_STORED_SAMPLES,
+          value_parser = clap::value_parser!(u64).range(2..))]
+    max_stored_samples: u64,
+    /// Delete finished jobs (completed, failed or cancelled episodes, tuning
+    /// jobs and comparisons, with their trajectories and events) this many
+    /// days after they finished, 1 to 36 500; checked at start and hourly.
+    /// Scenarios and controllers are never deleted. Absent: keep forever.
+    #[arg(long, env = "CULDESAC_RETENTION_DAYS",
+          value_parser = clap::value_parser!(u64).range(1..=36_500))]
+    retention_days: Option<u64>,
 }
 
 fn init_tracing() {
@@ -106,6 +122,10 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
             comparison_queue: args.comparison_queue,
             lease: Duration::from_millis(args.lease_ms.max(100)),
             body_read_timeout: Duration::from_millis(args.body_read_timeout_ms),
+            max_stored_samples: args.max_stored_samples,
+            retention: args
+                .retention_days
+                .map(|days| Duration::from_secs(days * 24 * 3600)),
             ..defaults
         },
     };

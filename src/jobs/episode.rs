@@ -7,6 +7,18 @@
 //! re-run after a crash simulates exactly the same episode (the trajectory
 //! depends only on scenario, controller and seed) and its chunks are the
 //! same bytes.
+//!
+//! # The stored-samples cap
+//!
+//! A server stores at most `Limits::max_stored_samples` samples of one
+//! episode. The stride is decided at admission ([`stored_stride`], from the
+//! step limit and the cap) and kept in the payload (`stored_every`): the
+//! recorder stores samples 0, k, 2k, … of the run and always its last one,
+//! so the stored path ends where the robot ended. The outcome and metrics
+//! are those of the full run. Chunk boundaries count stored samples, so
+//! stored sample `n` is still in chunk `n / CHUNK_SAMPLES`. With a stride of
+//! 1 (every episode of at most `cap − 1` steps) nothing changes: every
+//! sample is stored, and the payload is serialized as before.
 
 use std::ops::ControlFlow;
 use std::sync::Arc;
@@ -44,6 +56,75 @@ pub struct EpisodePayload {
     pub seed: u64,
     /// Step limit.
     pub max_steps: u64,
+    /// The recorder stores every `stored_every`-th sample and the last one
+    /// (see [`stored_stride`]); 1, the default, stores all of them and is
+    /// not serialized, so uncapped payloads are the bytes they always were.
+    #[serde(default = "every_sample", skip_serializing_if = "is_every_sample")]
+    pub stored_every: u64,
+}
+
+fn every_sample() -> u64 {
+    1
+}
+
+fn is_every_sample(every: &u64) -> bool {
+    *every == 1
+}
+
+/// The stride that keeps an episode of `max_steps` steps within `cap`
+/// stored samples (`cap` below 2 is read as 2).
+///
+/// A run of `max_steps` steps makes at most `max_steps + 1` samples (one per
+/// cycle, the initial state included). When they fit, the stride is 1 and
+/// every sample is stored. Otherwise it is `ceil((max_steps + 1) / (cap −
+/// 1))`: samples 0, k, 2k, … are then at most `cap − 1`, and with the last
+/// sample at most `cap` in all.
+pub fn stored_stride(max_steps: u64, cap: u64) -> u64 {
+    let samples = max_steps.saturating_add(1);
+    let cap = cap.max(2);
+    if samples <= cap {
+        1
+    } else {
+        samples.div_ceil(cap - 1)
+    }
+}
+
+/// Picks the samples to store: indices 0, k, 2k, … as they come, and
+/// remembers the latest sample it did not keep so the run's last sample can
+/// be stored after it ends.
+#[derive(Debug)]
+struct Decimator {
+    every: u64,
+    next: u64,
+    unkept_last: Option<Sample>,
+}
+
+impl Decimator {
+    fn new(every: u64) -> Self {
+        Decimator {
+            every: every.max(1),
+            next: 0,
+            unkept_last: None,
+        }
+    }
+
+    /// Whether to store this sample (the next one of the run).
+    fn keep(&mut self, sample: &Sample) -> bool {
+        let index = self.next;
+        self.next += 1;
+        if index.is_multiple_of(self.every) {
+            self.unkept_last = None;
+            true
+        } else {
+            self.unkept_last = Some(sample.clone());
+            false
+        }
+    }
+
+    /// The run's last sample, if [`Decimator::keep`] did not store it.
+    fn take_unkept_last(&mut self) -> Option<Sample> {
+        self.unkept_last.take()
+    }
 }
 
 /// What a completed episode stores as its result.
@@ -53,7 +134,8 @@ pub struct EpisodeResult {
     pub outcome: Option<crate::sim::Outcome>,
     /// Its metrics.
     pub metrics: crate::sim::Metrics,
-    /// Samples in its trajectory.
+    /// Samples stored in its trajectory (fewer than simulated when the
+    /// payload's `stored_every` is above 1).
     pub samples: u64,
 }
 
@@ -85,17 +167,20 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let (tx, mut rx) = mpsc::channel::<ChunkBytes>(4);
     let stop = Arc::clone(&flags.stop);
     let (seed, max_steps) = (payload.seed, payload.max_steps);
+    let mut decimator = Decimator::new(payload.stored_every);
     let simulation = tokio::task::spawn_blocking(move || -> (EpisodeReport, u64) {
         let mut controller = controller.instantiate();
         let mut buffer = Vec::with_capacity(CHUNK_SAMPLES * 400);
         let mut in_buffer = 0u32;
         let mut total = 0u64;
         let mut observer = ObserveFn(|sample: &Sample| {
-            // Serialising a Sample (numbers and enums) cannot fail.
-            let _ = serde_json::to_writer(&mut buffer, sample);
-            buffer.push(b'\n');
-            in_buffer += 1;
-            total += 1;
+            if decimator.keep(sample) {
+                // Serialising a Sample (numbers and enums) cannot fail.
+                let _ = serde_json::to_writer(&mut buffer, sample);
+                buffer.push(b'\n');
+                in_buffer += 1;
+                total += 1;
+            }
             if in_buffer as usize == CHUNK_SAMPLES {
                 let chunk = ChunkBytes {
                     bytes: std::mem::take(&mut buffer),
@@ -118,6 +203,15 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             max_steps,
             &mut observer,
         );
+        // The stored path ends where the robot ended. The buffer holds
+        // fewer than CHUNK_SAMPLES here (a full one was sent), so the last
+        // chunk stays within CHUNK_SAMPLES.
+        if let Some(last) = decimator.take_unkept_last() {
+            let _ = serde_json::to_writer(&mut buffer, &last);
+            buffer.push(b'\n');
+            in_buffer += 1;
+            total += 1;
+        }
         if in_buffer > 0 {
             let _ = tx.blocking_send(ChunkBytes {
                 bytes: buffer,
@@ -192,5 +286,104 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             worker.hub.notify_changed();
         }
         (None, reason) => finish_stopped(worker, &job, reason).await,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stride_is_one_while_every_sample_fits() {
+        assert_eq!(stored_stride(30_000, 100_000), 1, "the default episode");
+        assert_eq!(stored_stride(99_999, 100_000), 1, "100 000 samples fit");
+        assert_eq!(stored_stride(100_000, 100_000), 2, "100 001 do not");
+        assert_eq!(stored_stride(0, 2), 1);
+        assert_eq!(stored_stride(1, 2), 1);
+        assert_eq!(stored_stride(2, 2), 3);
+        assert_eq!(
+            stored_stride(5, 0),
+            stored_stride(5, 2),
+            "caps below 2 are 2"
+        );
+        assert_eq!(stored_stride(1_000_000, 100_000), 11);
+        assert_eq!(stored_stride(50_000, 1_000), 51);
+        assert_eq!(stored_stride(u64::MAX, 2), u64::MAX);
+    }
+
+    /// The samples kept of a run of `samples` with stride `every`: 0, k,
+    /// 2k, … and the last.
+    fn kept(samples: u64, every: u64) -> u64 {
+        let multiples = (samples - 1) / every + 1;
+        multiples + u64::from(!(samples - 1).is_multiple_of(every))
+    }
+
+    #[test]
+    fn the_stored_samples_never_exceed_the_cap() {
+        for cap in [2, 3, 4, 7, 10, 255, 256, 257, 1_000] {
+            for max_steps in (0..3_000).chain([9_999, 50_000, 999_999, 1_000_000]) {
+                let every = stored_stride(max_steps, cap);
+                // Any run ends at or before the step limit.
+                for samples in [1, 2, max_steps / 2 + 1, max_steps, max_steps + 1] {
+                    let samples = samples.max(1);
+                    assert!(
+                        kept(samples, every) <= cap,
+                        "cap {cap}, max_steps {max_steps}, {samples} samples, stride {every}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_decimator_keeps_every_kth_sample_and_the_last() {
+        let spec = crate::builtin::builtin("u").expect("built-in");
+        let scenario = spec.build().expect("valid");
+        let mut controller = crate::nav::ControllerConfig::default().instantiate();
+        let mut all: Vec<Sample> = Vec::new();
+        run_episode(&scenario, controller.as_mut(), 1, 2_000, &mut all);
+        assert!(all.len() > 100);
+        for every in [1, 2, 7, 10, all.len() as u64 - 1, all.len() as u64, 5_000] {
+            let mut decimator = Decimator::new(every);
+            let mut stored: Vec<Sample> =
+                all.iter().filter(|s| decimator.keep(s)).cloned().collect();
+            stored.extend(decimator.take_unkept_last());
+            let mut expected: Vec<Sample> = all.iter().step_by(every as usize).cloned().collect();
+            if !(all.len() as u64 - 1).is_multiple_of(every) {
+                expected.push(all.last().unwrap().clone());
+            }
+            assert_eq!(stored, expected, "stride {every}");
+            assert_eq!(
+                stored.last(),
+                all.last(),
+                "stride {every}: ends where the run ended"
+            );
+            assert_eq!(stored.len() as u64, kept(all.len() as u64, every));
+        }
+    }
+
+    #[test]
+    fn a_stride_of_one_is_not_serialized_and_old_payloads_read_as_one() {
+        let payload = EpisodePayload {
+            scenario: crate::builtin::builtin("u").expect("built-in"),
+            scenario_id: Some("u".into()),
+            controller: crate::nav::ControllerConfig::default().to_spec(),
+            controller_id: None,
+            seed: 3,
+            max_steps: 30_000,
+            stored_every: 1,
+        };
+        let value = serde_json::to_value(&payload).unwrap();
+        assert!(value.get("stored_every").is_none());
+        let back: EpisodePayload = serde_json::from_value(value.clone()).unwrap();
+        assert_eq!(back.stored_every, 1);
+        let capped = EpisodePayload {
+            stored_every: 11,
+            ..payload
+        };
+        let value = serde_json::to_value(&capped).unwrap();
+        assert_eq!(value["stored_every"], 11);
+        let back: EpisodePayload = serde_json::from_value(value).unwrap();
+        assert_eq!(back.stored_every, 11);
     }
 }

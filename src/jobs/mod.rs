@@ -27,7 +27,7 @@ mod tuning;
 pub use comparison::{
     ComparedController, ComparedScenario, ComparisonPayload, build as build_comparison,
 };
-pub use episode::{CHUNK_SAMPLES, EpisodePayload, EpisodeResult};
+pub use episode::{CHUNK_SAMPLES, EpisodePayload, EpisodeResult, stored_stride};
 pub use hub::{Hub, POLL};
 pub use keeper::{LeaseKeeper, StopFlags, StopReason};
 pub use tuning::TuningPayload;

@@ -83,6 +83,7 @@ mod events;
 mod jobs;
 mod lease;
 mod page;
+mod retention;
 mod scenarios;
 mod trajectories;
 
@@ -99,6 +100,7 @@ pub use events::EventRecord;
 pub use jobs::{EnqueueOptions, Enqueued, JobKind, JobRecord, JobStatus};
 pub use lease::{ClaimedJob, LeaseStatus, LeaseToken};
 pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};
+pub use retention::{MAX_DELETE_BYTES, timestamp_before};
 pub use scenarios::ScenarioRecord;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 

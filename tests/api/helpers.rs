@@ -49,6 +49,12 @@ pub async fn spawn_app_with(limits: Limits) -> TestApp {
 }
 
 impl TestApp {
+    /// The running service (for what HTTP does not reach, e.g. a retention
+    /// pass now).
+    pub fn service(&self) -> &Service {
+        self.service.as_ref().expect("the service runs")
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
     }

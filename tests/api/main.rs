@@ -19,6 +19,7 @@ mod restart;
 mod scenarios;
 mod servers;
 mod shutdown;
+mod storage;
 mod strict;
 mod trajectory;
 mod tuning;
