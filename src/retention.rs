@@ -102,11 +102,13 @@ impl Retention {
         tokio::spawn(async move {
             loop {
                 let cutoff = timestamp_before(keep);
+                let started = std::time::Instant::now();
                 match self.pass(&cutoff, Some(&shutdown)).await {
                     Ok(0) => tracing::debug!(%cutoff, "retention: nothing to delete"),
                     Ok(deleted) => tracing::info!(
                         deleted,
                         %cutoff,
+                        elapsed_ms = started.elapsed().as_millis() as u64,
                         "retention deleted finished jobs that finished before the cutoff"
                     ),
                     Err(e) => tracing::error!(error = %e, "retention pass failed"),
