@@ -82,9 +82,10 @@ use tokio_util::sync::CancellationToken;
 use tower::ServiceExt;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 
-use crate::api::{AppState, metrics_router, router};
+use crate::api::{AppState, ReadCache, metrics_router, router};
 use crate::config::{HttpConfig, ServiceConfig, parse_cors_origin};
 use crate::jobs::{Hub, Workers};
+use crate::retention::Retention;
 use crate::store::Store;
 
 /// A running service.
@@ -92,6 +93,7 @@ pub struct Service {
     addr: SocketAddr,
     metrics_addr: Option<SocketAddr>,
     shutdown: CancellationToken,
+    retention: Retention,
     task: JoinHandle<anyhow::Result<()>>,
 }
 
@@ -141,6 +143,16 @@ impl Service {
         let hub = Hub::new();
         let workers =
             Workers::start(store.clone(), hub.clone(), &config.limits, shutdown.clone()).await?;
+        let reads = Arc::new(ReadCache::default());
+        let evict = Arc::clone(&reads);
+        let retention = Retention::new(
+            store.clone(),
+            Arc::new(move |ids: &[String]| ids.iter().for_each(|id| evict.evict(id))),
+        );
+        let retention_task = config
+            .limits
+            .retention
+            .map(|keep| retention.clone().spawn(keep, shutdown.clone()));
         let state = AppState {
             store: store.clone(),
             hub,
@@ -148,6 +160,7 @@ impl Service {
             shutdown: shutdown.clone(),
             workers_ready: workers.ready_flag(),
             rate: Arc::new(crate::api::RateBuckets::new(&config.limits)),
+            reads,
         };
         crate::metrics::init();
         let metrics_addr = metrics_listener
@@ -162,6 +175,9 @@ impl Service {
         let task = tokio::spawn(async move {
             serve(listener, app, &http, stop).await;
             workers.join().await;
+            if let Some(task) = retention_task {
+                let _ = task.await;
+            }
             store.close().await;
             tracing::info!("stopped");
             Ok(())
@@ -171,6 +187,7 @@ impl Service {
             addr,
             metrics_addr,
             shutdown,
+            retention,
             task,
         })
     }
@@ -184,6 +201,13 @@ impl Service {
     /// ([`ServiceConfig::metrics_listen`]), if there is one.
     pub fn metrics_addr(&self) -> Option<SocketAddr> {
         self.metrics_addr
+    }
+
+    /// Its retention (deleting finished jobs, evicting them from the read
+    /// cache): [`Retention::run_once`] runs a pass now, whether or not
+    /// `Limits::retention` runs them periodically.
+    pub fn retention(&self) -> &Retention {
+        &self.retention
     }
 
     /// A token that stops the service when cancelled.

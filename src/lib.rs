@@ -23,6 +23,7 @@ pub mod keys;
 pub mod metrics;
 pub mod nav;
 pub mod render;
+pub mod retention;
 pub mod robot;
 pub mod scenario;
 pub mod shortest;

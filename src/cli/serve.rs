@@ -132,6 +132,26 @@ pub struct ServeArgs {
     #[arg(long = "cors-origin", value_name = "ORIGIN", env = "CULDESAC_CORS_ORIGINS",
           value_delimiter = ',', value_parser = parse_origin)]
     cors_origins: Vec<String>,
+    /// The most trajectory samples stored per episode, at least 2. An
+    /// episode whose max_steps could make more stores every k-th sample and
+    /// its last (k = ceil((max_steps + 1) / (N - 1)), its `stored_every`);
+    /// outcome and metrics still cover the whole run. The default keeps every
+    /// episode of up to 99 999 steps whole (about 30 MB at most).
+    #[arg(long, env = "CULDESAC_MAX_STORED_SAMPLES",
+          default_value_t = culdesac::config::DEFAULT_MAX_STORED_SAMPLES,
+          value_parser = clap::value_parser!(u64).range(2..))]
+    max_stored_samples: u64,
+    /// Delete finished jobs (completed, failed or cancelled episodes, tuning
+    /// jobs and comparisons, with their trajectories and events) this many
+    /// days after they finished, 1 to 36 500; checked at start and hourly.
+    /// Scenarios and controllers are never deleted. Absent: keep forever.
+    #[arg(long, env = "CULDESAC_RETENTION_DAYS",
+          value_parser = clap::value_parser!(u64).range(1..=36_500))]
+    retention_days: Option<u64>,
+}
+
+fn parse_origin(origin: &str) -> Result<String, String> {
+    culdesac::config::parse_cors_origin(origin.trim())
 }
 
 /// `0` is unlimited.
@@ -142,10 +162,6 @@ fn limit(n: u64) -> Option<u64> {
 /// `0` (or anything not positive and finite) is unlimited.
 fn rate(per_second: f64) -> Option<f64> {
     (per_second.is_finite() && per_second > 0.0).then_some(per_second)
-}
-
-fn parse_origin(origin: &str) -> Result<String, String> {
-    culdesac::config::parse_cors_origin(origin.trim())
 }
 
 fn init_tracing() {
@@ -222,6 +238,10 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
                 burst: args.rate_limit_burst,
                 exempt_loopback: !args.rate_limit_loopback,
             },
+            max_stored_samples: args.max_stored_samples,
+            retention: args
+                .retention_days
+                .map(|days| Duration::from_secs(days * 24 * 3600)),
             ..defaults
         },
         http: HttpConfig {

@@ -86,6 +86,7 @@ mod keys;
 mod lease;
 mod owners;
 mod page;
+mod retention;
 mod scenarios;
 mod stats;
 mod trajectories;
@@ -107,6 +108,7 @@ pub use keys::{KeyRecord, Scope};
 pub use lease::{ClaimedJob, LeaseStatus, LeaseToken};
 pub use owners::{Owner, Sees};
 pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};
+pub use retention::{MAX_DELETE_BYTES, timestamp_before};
 pub use scenarios::ScenarioRecord;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 

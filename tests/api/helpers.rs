@@ -60,6 +60,12 @@ impl TestApp {
         self._dir.path().join("culdesac.db")
     }
 
+    /// The running service (for what HTTP does not reach, e.g. a retention
+    /// pass now).
+    pub fn service(&self) -> &Service {
+        self.service.as_ref().expect("the service runs")
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{path}", self.base)
     }
