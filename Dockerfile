@@ -14,6 +14,8 @@ RUN cargo build --release --locked --bin culdesac \
 FROM gcr.io/distroless/cc-debian12:nonroot
 COPY --from=build /src/target/release/culdesac /usr/local/bin/culdesac
 COPY --from=build --chown=65532:65532 /data /data
+# Listening beyond loopback needs an API key: create one on the volume first
+# (docker run --rm -v culdesac-data:/data IMAGE keys create --name admin --scope admin).
 ENV CULDESAC_LISTEN=0.0.0.0:8080 \
     CULDESAC_DATABASE=/data/culdesac.db
 USER 65532:65532

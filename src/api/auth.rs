@@ -34,7 +34,7 @@ use super::rate::Buckets;
 use crate::config::Limits;
 use crate::store::{Owner, Quotas, Scope, Sees};
 
-/// The caller of a request, as [`authenticate`] found it.
+/// The caller of a request, as the `authenticate` middleware found it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Caller {
     /// Whose resources these are; empty for the anonymous caller.

@@ -29,6 +29,11 @@
 //! | `cursor` | what a list handed out: 1–256 characters of `A–Z a–z 0–9 _ -`, checked (400) |
 //! | completed episodes kept in memory | 32 MiB of bodies, each ≤ 1 MiB (see `cache.rs`) |
 //! | samples stored per episode | 100 000 by default (then every k-th and the last, `stored_every` = k); `Limits::max_stored_samples`, `serve --max-stored-samples` |
+//! | per key (principal): queued + running jobs | 32 (429); `serve --quota-active-jobs` |
+//! | per key: episode steps per 24 h | 100 000 000 (429); `--quota-steps-per-day`; server-wide `--server-steps-per-day` |
+//! | per key: stored bytes | 5 GiB (429); `--quota-stored-bytes`; server-wide `--server-stored-bytes` |
+//! | per key: `max_steps` of an episode, evaluations of a tuning job | 1 000 000 and 500 000 (429); `--quota-steps-per-episode`, `--quota-evaluations-per-job` |
+//! | requests per key / per client address | 50/s and 100/s, bursts of 100 (429); loopback exempt from the address limit; `--rate-limit-*` |
 //! | finished jobs kept | forever by default; `Limits::retention`, `serve --retention-days` (1–36 500) deletes them that long after they finished |
 //!
 //! # Problems

@@ -585,3 +585,42 @@ fn a_non_loopback_listen_without_a_key_refuses_to_start() {
         "{stderr}"
     );
 }
+
+#[tokio::test]
+async fn the_million_step_request_is_admitted_within_quota_and_stored_as_capped() {
+    // Issue 11's 192-byte POST: open space, the goal out of reach.
+    let request = json!({
+        "scenario": {"world": {"obstacles": [{"type": "circle", "center": [-50, -50], "radius": 1}]},
+                     "start": {"x": 0, "y": 0, "theta": 0.785}, "goal": {"x": 9999, "y": 9999}},
+        "max_steps": 1_000_000
+    });
+    let mut limits = test_limits();
+    limits.quotas.per_key.steps_per_day = Some(1_500_000);
+    let cap = limits.max_stored_samples;
+    let app = spawn_app_with(limits).await;
+    let alice = create_key(&app, "alice", "write");
+    let id = submit(&app, &alice, &request).await;
+    // The day's quota has room for one of them, not two.
+    let second = post(&app, "/v1/episodes", &alice, &request).await;
+    assert_eq!(
+        second.headers()["ratelimit-policy"],
+        "\"steps_per_day\";q=1500000;w=86400"
+    );
+    assert_problem(second, 429).await;
+    let done = wait_done(&app, &format!("/v1/episodes/{id}"), &alice).await;
+    assert_eq!(done["status"], "completed");
+    assert_eq!(done["metrics"]["steps"], 1_000_000);
+    // (1 000 001 samples) / (cap − 1) rounded up: every 11th, and the last.
+    let every = 1_000_001u64.div_ceil(cap - 1);
+    assert_eq!(done["stored_every"], every);
+    let samples = done["samples"].as_u64().unwrap();
+    assert!(samples <= cap, "{samples} > {cap}");
+    assert_eq!(
+        samples,
+        1_000_000 / every + 1 + u64::from(1_000_000 % every != 0)
+    );
+    // Once it has finished, its real steps count, and the day is still full.
+    let again = post(&app, "/v1/episodes", &alice, &request).await;
+    assert_problem(again, 429).await;
+    app.stop().await;
+}
