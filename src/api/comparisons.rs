@@ -30,7 +30,7 @@ use crate::jobs::{ComparedController, ComparedScenario, ComparisonPayload};
 use crate::nav::{ControllerKind, ControllerSpec};
 use crate::scenario::ScenarioSpec;
 use crate::sim::{DEFAULT_MAX_STEPS, MAX_STEPS};
-use crate::store::{Admission, Admitted, JobKind, JobRecord, JobStatus};
+use crate::store::{JobKind, JobRecord, JobStatus};
 use crate::validation::{FieldError, ValidationErrors};
 
 /// Scenarios per comparison, at most.
@@ -421,28 +421,15 @@ async fn create_comparison(
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;
-    let admission = Admission {
-        capacity: limits.comparison_queue,
-        owner: &caller.owner,
-        owner_quotas: caller.quotas(limits),
-        server_quotas: &limits.quotas.server,
-        steps: 0,
-    };
-    let job = match state
-        .store
-        .admit(JobKind::Comparison, &payload, &admission)
-        .await?
-    {
-        Admitted::Job(job) => *job,
-        refused => {
-            return Err(super::job_views::refused(
-                &state,
-                "comparison",
-                limits.comparison_queue,
-                refused,
-            ));
-        }
-    };
+    let job = super::job_views::admit(
+        &state,
+        &caller,
+        JobKind::Comparison,
+        limits.comparison_queue,
+        0,
+        &payload,
+    )
+    .await?;
     state.hub.notify_queued();
     tracing::info!(job_id = %job.id, runs, "comparison queued");
     let view = from_job(&job)?;

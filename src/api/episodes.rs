@@ -21,7 +21,7 @@ use crate::jobs::{EpisodePayload, EpisodeResult};
 use crate::nav::ControllerSpec;
 use crate::scenario::ScenarioSpec;
 use crate::sim::{DEFAULT_MAX_STEPS, MAX_STEPS, Metrics, Outcome};
-use crate::store::{Admission, Admitted, JobKind, JobRecord};
+use crate::store::{JobKind, JobRecord};
 use crate::validation::{FieldError, ValidationErrors};
 
 /// A request to simulate one episode. Give `scenario` or `scenario_id`, and
@@ -275,28 +275,15 @@ async fn create_episode(
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;
-    let admission = Admission {
-        capacity: limits.episode_queue,
-        owner: &caller.owner,
-        owner_quotas: caller.quotas(limits),
-        server_quotas: &limits.quotas.server,
-        steps: max_steps,
-    };
-    let job = match state
-        .store
-        .admit(JobKind::Episode, &payload, &admission)
-        .await?
-    {
-        Admitted::Job(job) => *job,
-        refused => {
-            return Err(super::job_views::refused(
-                &state,
-                "episode",
-                limits.episode_queue,
-                refused,
-            ));
-        }
-    };
+    let job = super::job_views::admit(
+        &state,
+        &caller,
+        JobKind::Episode,
+        limits.episode_queue,
+        max_steps,
+        &payload,
+    )
+    .await?;
     state.hub.notify_queued();
     tracing::info!(job_id = %job.id, "episode queued");
     let episode = from_job(&job)?;

@@ -86,6 +86,31 @@ pub(super) async fn delete_job_of(
     }
 }
 
+/// Queues a job of `kind` for `caller` if its queue has room (`capacity`,
+/// else 503) and the caller's and the server's quotas allow `steps` more
+/// (else 429); see [`crate::store::Store::admit`].
+pub(super) async fn admit(
+    state: &AppState,
+    caller: &Caller,
+    kind: JobKind,
+    capacity: u64,
+    steps: u64,
+    payload: &serde_json::Value,
+) -> Result<JobRecord, ApiError> {
+    let limits = &state.limits;
+    let admission = crate::store::Admission {
+        capacity,
+        owner: &caller.owner,
+        owner_quotas: caller.quotas(limits),
+        server_quotas: &limits.quotas.server,
+        steps,
+    };
+    match state.store.admit(kind, payload, &admission).await? {
+        crate::store::Admitted::Job(job) => Ok(*job),
+        refusal => Err(refused(state, kind.as_str(), capacity, refusal)),
+    }
+}
+
 /// Answers a refused admission: 503 for a full queue, 429 for a quota.
 pub(super) fn refused(
     state: &AppState,

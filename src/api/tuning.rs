@@ -27,7 +27,7 @@ use super::pagination::{List, ListParams, Page};
 use super::{AppState, Status, scenarios};
 use crate::jobs::{Hub, TuningPayload};
 use crate::scenario::ScenarioSpec;
-use crate::store::{Admission, Admitted, JobKind, JobRecord, JobStatus};
+use crate::store::{JobKind, JobRecord, JobStatus};
 use crate::tuning::TuningConfig;
 use crate::validation::ValidationErrors;
 
@@ -316,28 +316,15 @@ async fn create_tuning_job(
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;
-    let admission = Admission {
-        capacity: limits.tuning_queue,
-        owner: &caller.owner,
-        owner_quotas: caller.quotas(limits),
-        server_quotas: &limits.quotas.server,
-        steps: 0,
-    };
-    let job = match state
-        .store
-        .admit(JobKind::Tuning, &payload, &admission)
-        .await?
-    {
-        Admitted::Job(job) => *job,
-        refused => {
-            return Err(super::job_views::refused(
-                &state,
-                "tuning",
-                limits.tuning_queue,
-                refused,
-            ));
-        }
-    };
+    let job = super::job_views::admit(
+        &state,
+        &caller,
+        JobKind::Tuning,
+        limits.tuning_queue,
+        0,
+        &payload,
+    )
+    .await?;
     state.hub.notify_queued();
     tracing::info!(job_id = %job.id, "tuning job queued");
     let view = from_job(&job)?;
