@@ -7,8 +7,8 @@
 #   benches/trajectory_memory.sh                  # builds target/release/culdesac, then measures it
 #   benches/trajectory_memory.sh path/to/culdesac # measures that binary
 #
-# Environment: SERVE_ARGS (extra `serve` flags, e.g. a --max-stored-samples
-# that allows the 1,000,000 samples), CLIENTS (16), LIMIT_MB (150: the
+# Environment: SERVE_ARGS (extra `serve` flags; default a --max-stored-samples
+# that keeps all 1,000,001 samples), CLIENTS (16), LIMIT_MB (150: the
 # script fails when a round peaks higher above idle).
 # Peak RSS is the kernel's VmHWM, reset before each round by writing 5 to
 # /proc/PID/clear_refs; idle is VmRSS once the episode is stored, before the
@@ -18,7 +18,7 @@ cd "$(dirname "$0")/.."
 
 CLIENTS=${CLIENTS:-16}
 LIMIT_MB=${LIMIT_MB:-150}
-SERVE_ARGS=${SERVE_ARGS:-}
+SERVE_ARGS=${SERVE_ARGS---max-stored-samples 1000001}
 
 if [ $# -ge 1 ]; then
     BIN=$1

@@ -19,9 +19,10 @@
 //! * **Steps per day**: over the last 24 hours (by submission time), the
 //!   owner's episodes count their `max_steps` while queued or running (a
 //!   reservation: they may use all of it), the steps they simulated once
-//!   completed, and the samples they stored once failed or cancelled (close
-//!   to the steps simulated before they stopped). Tuning jobs are bounded by
-//!   evaluations per job instead, comparisons by their run limit.
+//!   completed, and the samples they stored times their `stored_every` once
+//!   failed or cancelled (close to the steps simulated before they
+//!   stopped). Tuning jobs are bounded by evaluations per job instead,
+//!   comparisons by their run limit.
 //! * **Stored bytes**: the owner's trajectory chunks plus scenario documents.
 //!   Admission refuses once usage has reached the quota; an episode admitted
 //!   just below it can go over by its own trajectory, which the server's
@@ -155,7 +156,8 @@ async fn steps_today(
         "SELECT COALESCE(SUM(CASE
                     WHEN j.status IN ('queued', 'running') THEN json_extract(j.payload, '$.max_steps')
                     WHEN j.status = 'completed' THEN COALESCE(json_extract(j.result, '$.metrics.steps'), 0)
-                    ELSE COALESCE(t.sample_count, 0) END), 0),
+                    ELSE COALESCE(t.sample_count, 0)
+                         * COALESCE(json_extract(j.payload, '$.stored_every'), 1) END), 0),
                 MIN(j.created_at)
          FROM jobs j LEFT JOIN trajectories t ON t.job_id = j.id
          WHERE j.kind = 'episode' AND ($1 = 1 OR j.owner IS $2) AND j.created_at > $3",
