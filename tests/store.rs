@@ -1385,3 +1385,117 @@ fn retention_cutoffs_are_stored_timestamps() {
     let forever = culdesac::store::timestamp_before(Duration::MAX);
     assert_eq!(forever, "0000-01-01T00:00:00.000Z");
 }
+
+/// Admission with a per-owner quota cannot overshoot: 12 concurrent
+/// submissions by one owner against a quota of 3 admit exactly 3, another
+/// owner is not affected, and the refusals store nothing.
+#[tokio::test]
+async fn concurrent_admissions_never_exceed_an_owners_quota() {
+    use culdesac::store::{Admission, Admitted, Quota, QuotaScope, Quotas};
+    let (_dir, store) = fresh().await;
+    let quotas = Quotas {
+        active_jobs: Some(3),
+        ..Quotas::default()
+    };
+    let alice = Owner {
+        name: Some("alice".into()),
+        key_id: Some("k-alice".into()),
+    };
+    let mut tasks = Vec::new();
+    for i in 0..12 {
+        let (store, quotas, alice) = (store.clone(), quotas.clone(), alice.clone());
+        tasks.push(tokio::spawn(async move {
+            let admission = Admission {
+                capacity: 1000,
+                owner: &alice,
+                owner_quotas: Some(&quotas),
+                server_quotas: &Quotas::default(),
+                steps: 0,
+            };
+            store
+                .admit(JobKind::Episode, &json!({ "i": i }), &admission)
+                .await
+                .unwrap()
+        }));
+    }
+    let mut admitted = 0;
+    for task in tasks {
+        match task.await.unwrap() {
+            Admitted::Job(job) => {
+                assert_eq!(job.owner, alice);
+                admitted += 1;
+            }
+            Admitted::OverQuota(r) => {
+                assert_eq!(
+                    (r.quota, r.scope, r.limit, r.used),
+                    (Quota::ActiveJobs, QuotaScope::Owner, 3, 3)
+                );
+            }
+            Admitted::QueueFull => panic!("the queue has room"),
+        }
+    }
+    assert_eq!(admitted, 3);
+    let page = PageRequest {
+        limit: 100,
+        cursor: None,
+    };
+    let all = store
+        .list_jobs(None, Sees::Everything, &page)
+        .await
+        .unwrap();
+    assert_eq!(all.items.len(), 3, "refusals store nothing");
+    let mine = store
+        .list_jobs(None, Sees::Owner(Some("alice")), &page)
+        .await
+        .unwrap();
+    assert_eq!(mine.items.len(), 3);
+    let nobody = store
+        .list_jobs(None, Sees::Owner(None), &page)
+        .await
+        .unwrap();
+    assert!(nobody.items.is_empty());
+    // Bob has his own quota.
+    let bob = Owner {
+        name: Some("bob".into()),
+        key_id: None,
+    };
+    let admission = Admission {
+        capacity: 1000,
+        owner: &bob,
+        owner_quotas: Some(&quotas),
+        server_quotas: &Quotas::default(),
+        steps: 0,
+    };
+    let got = store
+        .admit(JobKind::Tuning, &json!({}), &admission)
+        .await
+        .unwrap();
+    assert!(matches!(got, Admitted::Job(_)));
+    // The server's quota counts everyone's.
+    let server = Quotas {
+        active_jobs: Some(4),
+        ..Quotas::default()
+    };
+    let admission = Admission {
+        server_quotas: &server,
+        ..admission
+    };
+    match store
+        .admit(JobKind::Tuning, &json!({}), &admission)
+        .await
+        .unwrap()
+    {
+        Admitted::OverQuota(r) => {
+            assert_eq!((r.scope, r.limit, r.used), (QuotaScope::Server, 4, 4))
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        store
+            .usage(Sees::Owner(Some("alice")))
+            .await
+            .unwrap()
+            .active_jobs,
+        3
+    );
+}

@@ -247,6 +247,7 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         if u64::try_from(active).unwrap_or(0) >= admission.capacity {
+            tx.rollback().await?;
             return Ok(Admitted::QueueFull);
         }
         let now = time::OffsetDateTime::now_utc();
@@ -263,6 +264,7 @@ impl Store {
             if let Some(refusal) =
                 check_quotas(&mut tx, scope, quotas, owner, admission.steps, now).await?
             {
+                tx.rollback().await?;
                 return Ok(Admitted::OverQuota(refusal));
             }
         }

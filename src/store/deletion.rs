@@ -36,10 +36,14 @@ impl Store {
                 .bind(kind.as_str())
                 .fetch_optional(&mut *tx)
                 .await?;
-        match status.as_deref() {
-            None => return Ok(Removal::Missing),
-            Some("queued" | "running") => return Ok(Removal::InUse(id.to_owned())),
-            Some(_) => {}
+        let refusal = match status.as_deref() {
+            None => Some(Removal::Missing),
+            Some("queued" | "running") => Some(Removal::InUse(id.to_owned())),
+            Some(_) => None,
+        };
+        if let Some(refusal) = refusal {
+            tx.rollback().await?;
+            return Ok(refusal);
         }
         // Chunks first, in their own statement: the cascade would do it, but
         // an explicit delete keeps the plan obvious for a big trajectory.
@@ -75,6 +79,7 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         if !exists {
+            tx.rollback().await?;
             return Ok(Removal::Missing);
         }
         let user: Option<String> = sqlx::query_scalar(
@@ -85,6 +90,7 @@ impl Store {
         .fetch_optional(&mut *tx)
         .await?;
         if let Some(job) = user {
+            tx.rollback().await?;
             return Ok(Removal::InUse(job));
         }
         if table == "controllers" {

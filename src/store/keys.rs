@@ -147,9 +147,12 @@ impl Store {
         .fetch_all(&mut *tx)
         .await?;
         let key = match rows.as_slice() {
-            [] => return Ok(None),
             [one] => from_row(one)?,
             _ => {
+                tx.rollback().await?;
+                if rows.is_empty() {
+                    return Ok(None);
+                }
                 return Err(StoreError::Conflict(format!(
                     "{id_or_prefix:?} names {} keys; give the key's id",
                     rows.len()

@@ -130,6 +130,8 @@ impl Store {
         .fetch_optional(&mut *tx)
         .await?;
         let Some(row) = row else {
+            // Another worker took it.
+            tx.rollback().await?;
             return Ok(None);
         };
         let record = jobs::from_row(&row)?;

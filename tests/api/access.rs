@@ -9,9 +9,11 @@ use serde_json::{Value, json};
 
 use crate::helpers::{TestApp, assert_problem, spawn_app_with, test_limits};
 
-/// `culdesac keys create` on the app's database; returns the token.
-fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_culdesac"))
+/// `culdesac keys create` on the app's database; returns the token. (An
+/// async child process: the test's runtime also runs the server, and must
+/// not block while the command waits for the database's write lock.)
+async fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
+    let out = tokio::process::Command::new(env!("CARGO_BIN_EXE_culdesac"))
         .args([
             "keys",
             "create",
@@ -23,6 +25,7 @@ fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
         ])
         .arg(app.database())
         .output()
+        .await
         .expect("culdesac keys create runs");
     assert!(
         out.status.success(),
@@ -34,13 +37,14 @@ fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
     token
 }
 
-fn keys(app: &TestApp, args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_culdesac"))
+async fn keys(app: &TestApp, args: &[&str]) -> std::process::Output {
+    tokio::process::Command::new(env!("CARGO_BIN_EXE_culdesac"))
         .arg("keys")
         .args(args)
         .arg("--database")
         .arg(app.database())
         .output()
+        .await
         .expect("culdesac keys runs")
 }
 
@@ -106,10 +110,10 @@ async fn keys_see_only_their_own_and_scopes_are_enforced() {
     let app = spawn_app_with(test_limits()).await;
     // Open while no key exists: the quickstart needs none.
     assert_eq!(app.get("/v1/episodes").await.status(), 200);
-    let alice = create_key(&app, "alice", "write");
-    let bob = create_key(&app, "bob", "write");
-    let reader = create_key(&app, "alice", "read");
-    let admin = create_key(&app, "ops", "admin");
+    let alice = create_key(&app, "alice", "write").await;
+    let bob = create_key(&app, "bob", "write").await;
+    let reader = create_key(&app, "alice", "read").await;
+    let admin = create_key(&app, "ops", "admin").await;
 
     // Once a key exists, no key is 401 with a challenge.
     let response = app.get("/v1/episodes").await;
@@ -223,14 +227,14 @@ async fn keys_see_only_their_own_and_scopes_are_enforced() {
         assert_problem(response, 401).await;
     }
     // Revoking by prefix takes effect on the next request.
-    let out = keys(&app, &["revoke", &bob[..12]]);
+    let out = keys(&app, &["revoke", &bob[..12]]).await;
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     assert_problem(get(&app, "/v1/episodes", &bob).await, 401).await;
-    let listed = String::from_utf8(keys(&app, &["list"]).stdout).unwrap();
+    let listed = String::from_utf8(keys(&app, &["list"]).await.stdout).unwrap();
     assert_eq!(listed.lines().count(), 5, "{listed}");
     assert!(!listed.contains(&bob), "a listing never shows a token");
     assert!(
@@ -244,8 +248,8 @@ async fn keys_see_only_their_own_and_scopes_are_enforced() {
 #[tokio::test]
 async fn deleting_is_for_finished_own_resources() {
     let app = spawn_app_with(test_limits()).await;
-    let alice = create_key(&app, "alice", "write");
-    let bob = create_key(&app, "bob", "write");
+    let alice = create_key(&app, "alice", "write").await;
+    let bob = create_key(&app, "bob", "write").await;
     let delete = |path: String, token: String| {
         let app = &app;
         async move { send(app, reqwest::Method::DELETE, &path, Some(&token), None).await }
@@ -382,8 +386,8 @@ async fn a_full_quota_is_429_and_admits_again_once_a_job_finishes() {
         ..Quotas::default()
     }))
     .await;
-    let alice = create_key(&app, "alice", "write");
-    let bob = create_key(&app, "bob", "write");
+    let alice = create_key(&app, "alice", "write").await;
+    let bob = create_key(&app, "bob", "write").await;
     let first = submit(&app, &alice, &json!({"scenario_id": "u"})).await;
     let over = post(&app, "/v1/episodes", &alice, &json!({"scenario_id": "u"})).await;
     let headers = over.headers().clone();
@@ -430,7 +434,7 @@ async fn steps_are_counted_per_episode_and_per_day() {
     });
     limits.quotas.steps_per_episode = 40_000;
     let app = spawn_app_with(limits).await;
-    let alice = create_key(&app, "alice", "write");
+    let alice = create_key(&app, "alice", "write").await;
     let too_long = post(
         &app,
         "/v1/episodes",
@@ -489,7 +493,7 @@ async fn stored_bytes_and_evaluations_have_quotas() {
     });
     limits.quotas.evaluations_per_job = 10;
     let app = spawn_app_with(limits).await;
-    let alice = create_key(&app, "alice", "write");
+    let alice = create_key(&app, "alice", "write").await;
     let scenario = json!({"world": {"obstacles": []}, "start": {"x": 0, "y": 0, "theta": 0}, "goal": {"x": 2, "y": 0}});
     // Below the quota (nothing stored yet) a scenario is stored; then the
     // quota is reached and nothing more is.
@@ -531,8 +535,8 @@ async fn request_rates_are_limited_per_key_and_per_address() {
     limits.rate.burst = 2;
     limits.rate.per_address = None;
     let app = spawn_app_with(limits).await;
-    let alice = create_key(&app, "alice", "read");
-    let bob = create_key(&app, "bob", "read");
+    let alice = create_key(&app, "alice", "read").await;
+    let bob = create_key(&app, "bob", "read").await;
     assert_eq!(get(&app, "/v1/episodes", &alice).await.status(), 200);
     assert_eq!(get(&app, "/v1/episodes", &alice).await.status(), 200);
     let refused = get(&app, "/v1/episodes", &alice).await;
@@ -598,7 +602,7 @@ async fn the_million_step_request_is_admitted_within_quota_and_stored_as_capped(
     limits.quotas.per_key.steps_per_day = Some(1_500_000);
     let cap = limits.max_stored_samples;
     let app = spawn_app_with(limits).await;
-    let alice = create_key(&app, "alice", "write");
+    let alice = create_key(&app, "alice", "write").await;
     let id = submit(&app, &alice, &request).await;
     // The day's quota has room for one of them, not two.
     let second = post(&app, "/v1/episodes", &alice, &request).await;
@@ -622,5 +626,32 @@ async fn the_million_step_request_is_admitted_within_quota_and_stored_as_capped(
     // Once it has finished, its real steps count, and the day is still full.
     let again = post(&app, "/v1/episodes", &alice, &request).await;
     assert_problem(again, 429).await;
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn with_allow_anonymous_a_request_without_a_key_is_the_anonymous_principal() {
+    let app = spawn_app_with(Limits {
+        allow_anonymous: true,
+        ..test_limits()
+    })
+    .await;
+    // Made while open: owned by no one.
+    let before = app.submit_episode(json!({"scenario_id": "u"})).await;
+    let alice = create_key(&app, "alice", "write").await;
+    let admin = create_key(&app, "ops", "admin").await;
+    let hers = submit(&app, &alice, &json!({"scenario_id": "open"})).await;
+    // Keys exist now: no key is the anonymous principal, write scope, its own rows only.
+    let anonymous = app.submit_episode(json!({"scenario_id": "corner"})).await;
+    let page = app.get_json("/v1/episodes").await;
+    assert_eq!(ids(&page), vec![anonymous.clone(), before.clone()]);
+    assert_eq!(app.get(&format!("/v1/episodes/{hers}")).await.status(), 404);
+    assert_problem(app.get("/metrics").await, 403).await;
+    let all: Value = get(&app, "/v1/episodes", &admin)
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(ids(&all), vec![anonymous, hers, before]);
     app.stop().await;
 }
