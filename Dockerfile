@@ -6,6 +6,7 @@ COPY Cargo.toml Cargo.lock build.rs ./
 COPY src ./src
 COPY migrations ./migrations
 COPY openapi ./openapi
+COPY ui ./ui
 COPY benches ./benches
 COPY tests ./tests
 RUN cargo build --release --locked --bin culdesac \

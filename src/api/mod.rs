@@ -74,6 +74,7 @@ mod refine;
 mod scenarios;
 mod trajectory;
 mod tuning;
+mod ui;
 
 pub use auth::{Caller, RateBuckets};
 pub use cache::ReadCache;
@@ -332,6 +333,7 @@ pub fn router(state: AppState) -> Router {
             REQUEST_TIMEOUT,
         ));
     api.merge(docs::router())
+        .merge(ui::router())
         .fallback(no_route)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))

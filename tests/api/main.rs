@@ -26,3 +26,4 @@ mod storage;
 mod strict;
 mod trajectory;
 mod tuning;
+mod ui;

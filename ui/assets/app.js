@@ -1,0 +1,136 @@
+// The viewer's entry point: client-side routing under /ui/, the header (health, queue
+// depth, API key) and the notice line. Pages live in their own modules.
+
+import { apiKey, setApiKey, onUnauthorized, getJson, ApiError } from './api.js';
+import { showEpisodes } from './episodes.js';
+import { showPlayer } from './player.js';
+
+const $ = (id) => document.getElementById(id);
+const pages = ['page-episodes', 'page-player', 'page-missing'];
+let leave = null; // the current page's clean-up
+
+export function notice(text) {
+  const el = $('notice');
+  el.textContent = text || '';
+  el.hidden = !text;
+}
+
+/** A message for an error of a request: a 401 asks for a key. */
+export function describe(error) {
+  if (error instanceof ApiError) {
+    if (error.status === 401) return 'This service needs an API key: enter one in the header field "API key".';
+    if (error.status === 403) return `The key's scope is too small: ${error.message}`;
+    return `${error.status}: ${error.message}`;
+  }
+  if (error?.name === 'AbortError') return '';
+  return `The service did not answer: ${error?.message || error}`;
+}
+
+function show(page) {
+  for (const p of pages) $(p).hidden = p !== page;
+}
+
+async function route() {
+  if (leave) { leave(); leave = null; }
+  notice('');
+  const url = new URL(location.href);
+  const path = url.pathname.replace(/\/+$/, '') || '/ui';
+  let m;
+  if (path === '/ui' || path === '/ui/episodes') {
+    show('page-episodes');
+    document.title = 'Episodes · culdesac';
+    leave = showEpisodes(url);
+  } else if ((m = path.match(/^\/ui\/episodes\/([^/]+)$/))) {
+    show('page-player');
+    document.title = 'Episode · culdesac';
+    leave = showPlayer(decodeURIComponent(m[1]), url);
+  } else {
+    show('page-missing');
+    document.title = 'Not found · culdesac';
+  }
+}
+
+/** Client-side navigation to a /ui/ URL. */
+export function navigate(href, { replace = false } = {}) {
+  if (replace) history.replaceState(null, '', href); else history.pushState(null, '', href);
+  route();
+  if (!replace) $('main').focus({ preventScroll: true });
+}
+
+document.addEventListener('click', (event) => {
+  const a = event.target.closest('a[href]');
+  if (!a || event.defaultPrevented || event.button !== 0 || event.metaKey || event.ctrlKey || event.shiftKey || event.altKey) return;
+  const url = new URL(a.href, location.href);
+  if (url.origin !== location.origin || !url.pathname.startsWith('/ui/') || url.pathname.startsWith('/ui/assets/')) return;
+  event.preventDefault();
+  navigate(url.pathname + url.search);
+});
+window.addEventListener('popstate', route);
+
+// The header: readiness and the number of queued and running episodes.
+const QUEUE_PAGES = 5;
+async function refreshHeader() {
+  const health = $('health');
+  try {
+    const r = await fetch('/readyz', { cache: 'no-store' });
+    health.textContent = r.ok ? 'ready' : 'not ready';
+    health.className = r.ok ? 'ok' : 'bad';
+  } catch {
+    health.textContent = 'unreachable';
+    health.className = 'bad';
+  }
+  const queue = $('queue');
+  if (needKeyShown) return; // refused: ask again once the key changes
+  try {
+    let count = 0;
+    let cursor = null;
+    let pagesRead = 0;
+    do {
+      const page = await getJson(`/v1/episodes?limit=100${cursor ? `&cursor=${encodeURIComponent(cursor)}` : ''}`);
+      count += page.items.filter((e) => e.status === 'queued' || e.status === 'running').length;
+      cursor = page.next_cursor;
+      pagesRead += 1;
+    } while (cursor && pagesRead < QUEUE_PAGES);
+    queue.textContent = `queue ${cursor ? '≥ ' : ''}${count}`;
+    queue.title = `Queued and running episodes among the ${cursor ? `newest ${pagesRead * 100}` : 'visible'} episodes`;
+    queue.className = '';
+  } catch (error) {
+    queue.textContent = error instanceof ApiError && error.status === 401 ? 'queue: key needed' : 'queue ?';
+    queue.className = 'bad';
+  }
+}
+
+let needKeyShown = false;
+onUnauthorized(() => {
+  if (!needKeyShown) {
+    needKeyShown = true;
+    notice(apiKey()
+      ? 'The service refused this API key (unknown or revoked): enter another in the header.'
+      : 'This service needs an API key: enter one in the header field "API key".');
+  }
+});
+
+function setupKey() {
+  const form = $('key-form');
+  const input = $('key');
+  input.value = apiKey();
+  form.addEventListener('submit', (event) => {
+    event.preventDefault();
+    setApiKey(input.value.trim());
+    needKeyShown = false;
+    refreshHeader();
+    route();
+  });
+  $('key-forget').addEventListener('click', () => {
+    input.value = '';
+    setApiKey('');
+    needKeyShown = false;
+    refreshHeader();
+    route();
+  });
+}
+
+setupKey();
+route();
+refreshHeader();
+setInterval(() => { if (!document.hidden) refreshHeader(); }, 5000);
