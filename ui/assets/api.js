@@ -1,5 +1,6 @@
-// Requests to the service's /v1 API: the key from the header field, problem+json errors,
-// and a Server-Sent Events reader over fetch (EventSource cannot send Authorization).
+// Requests to the service's /v1 API: the key from the header field, problem+json errors and
+// how a failure is shown (the notice line), and a Server-Sent Events reader over fetch
+// (EventSource cannot send Authorization).
 
 const KEY = 'culdesac.key';
 
@@ -113,4 +114,22 @@ export async function sse(path, onEvent, { signal, lastEventId } = {}) {
       else if (field === 'id') id = val;
     }
   }
+}
+
+/** Shows a message in the notice line under the header (none hides it). */
+export function notice(text) {
+  const el = document.getElementById('notice');
+  el.textContent = text || '';
+  el.hidden = !text;
+}
+
+/** A message for an error of a request: a 401 asks for a key. */
+export function describe(error) {
+  if (error instanceof ApiError) {
+    if (error.status === 401) return 'This service needs an API key: enter one in the header field "API key".';
+    if (error.status === 403) return `The key's scope is too small: ${error.message}`;
+    return `${error.status}: ${error.message}`;
+  }
+  if (error?.name === 'AbortError') return '';
+  return `The service did not answer: ${error?.message || error}`;
 }

@@ -1,30 +1,13 @@
 // The viewer's entry point: client-side routing under /ui/, the header (health, queue
 // depth, API key) and the notice line. Pages live in their own modules.
 
-import { apiKey, setApiKey, onUnauthorized, getJson, ApiError } from './api.js';
+import { apiKey, setApiKey, onUnauthorized, getJson, ApiError, notice } from './api.js';
 import { showEpisodes } from './episodes.js';
 import { showPlayer } from './player.js';
 
 const $ = (id) => document.getElementById(id);
 const pages = ['page-episodes', 'page-player', 'page-missing'];
 let leave = null; // the current page's clean-up
-
-export function notice(text) {
-  const el = $('notice');
-  el.textContent = text || '';
-  el.hidden = !text;
-}
-
-/** A message for an error of a request: a 401 asks for a key. */
-export function describe(error) {
-  if (error instanceof ApiError) {
-    if (error.status === 401) return 'This service needs an API key: enter one in the header field "API key".';
-    if (error.status === 403) return `The key's scope is too small: ${error.message}`;
-    return `${error.status}: ${error.message}`;
-  }
-  if (error?.name === 'AbortError') return '';
-  return `The service did not answer: ${error?.message || error}`;
-}
 
 function show(page) {
   for (const p of pages) $(p).hidden = p !== page;

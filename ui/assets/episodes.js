@@ -1,8 +1,7 @@
 // The episodes list: one page of /v1/episodes (newest first), "Older" follows next_cursor.
 // The cursor is in the page's URL, so every page is a shareable link.
 
-import { getJson } from './api.js';
-import { notice, describe } from './app.js';
+import { getJson, notice, describe } from './api.js';
 
 const $ = (id) => document.getElementById(id);
 

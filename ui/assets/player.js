@@ -2,8 +2,7 @@
 // once as NDJSON (only the fields drawn); a queued or running one is followed live over SSE
 // and, when its `end` event arrives, is the stored replay (same samples, final metrics).
 
-import { getJson, request, ndjson, sse, ApiError } from './api.js';
-import { notice, describe } from './app.js';
+import { getJson, request, ndjson, sse, ApiError, notice, describe } from './api.js';
 import { Track, WorldView, worldFromScenario, worldFromSvg, PALETTE } from './world.js';
 import { TimePlot } from './plots.js';
 
@@ -31,6 +30,10 @@ function fillList(dl, pairs) {
     return [dt, dd];
   }));
 }
+
+/** Frames drawn and the time spent drawing them, for a frames-per-second script. */
+const stats = { frames: 0, drawMs: 0, samples: 0 };
+window.culdesacPlayerStats = stats;
 
 export function showPlayer(id, url) {
   const abort = new AbortController();
@@ -93,7 +96,9 @@ export function showPlayer(id, url) {
     // An inline (or since deleted) scenario: the API serves its world only drawn.
     const first = { x: track.x[0], y: track.y[0], theta: track.theta[0] };
     const text = await (await request(`${base}/plot.svg`, { signal })).text();
-    const world = worldFromSvg(text, track.n ? first : null);
+    const n = track.n - 1;
+    const last = FINISHED.has(e.status) && n > 0 ? { x: track.x[n], y: track.y[n] } : null;
+    const world = worldFromSvg(text, track.n ? first : null, last);
     const note = $('world-note');
     note.hidden = false;
     note.textContent = world
@@ -110,6 +115,7 @@ export function showPlayer(id, url) {
       st.world = await resolveWorld(st.episode);
     }
     st.view = new WorldView($('world'), st.world, track);
+    if (!st.live) complete();
     const series = (names, colours, value) => names.map((name, j) => ({ name, colour: colours[j], value: value(j) }));
     const onSeek = (time) => { seek(time); rememberTime(); };
     st.plots = [
@@ -129,6 +135,12 @@ export function showPlayer(id, url) {
     else if (st.live) st.following = true;
     if (st.live) setPlaying(true);
     st.dirty = true;
+  }
+
+  function complete() {
+    st.view.extend();
+    st.view.complete = true;
+    st.view.paintLayer();
   }
 
   function readout(i) {
@@ -167,8 +179,10 @@ export function showPlayer(id, url) {
     }
     if (st.following) st.time = track.end;
     const i = track.indexAt(st.time);
+    const started = performance.now();
     st.view.draw(i);
     st.plots.forEach((p) => p.draw(st.time));
+    stats.frames += 1; stats.drawMs += performance.now() - started; stats.samples = track.n;
     if (document.activeElement !== scrub || st.playing) scrub.value = String(st.time);
     clock.textContent = `${st.time.toFixed(1)} s / ${track.end.toFixed(1)} s`;
     if (now - st.lastNow > 100) { readout(i); st.lastNow = now; }
@@ -183,6 +197,7 @@ export function showPlayer(id, url) {
         await sse(`${base}/trajectory?fields=${FIELDS}`, (type, data, eventId) => {
           if (type === 'sample') {
             track.push(JSON.parse(data)); lastId = eventId; st.dirty = true;
+            if (track.n === 1) $('status').textContent = 'running';
             if (!st.view) ensureView().catch(fail);
           } else if (type === 'end') ended = true;
           else if (type === 'shutdown') retry = JSON.parse(data).retry_after_s ?? 3;
@@ -197,6 +212,7 @@ export function showPlayer(id, url) {
     st.live = false; liveTag.hidden = true; st.following = false; st.dirty = true;
     showEpisode(await getJson(base, { signal })); // the stored replay: final outcome and metrics
     await ensureView();
+    if (st.view) complete();
   }
 
   function fail(error) {
@@ -241,6 +257,7 @@ export function showPlayer(id, url) {
       showEpisode(e);
       await ensureView();
     } else {
+      st.live = true; liveTag.hidden = false;
       if (e.scenario_id) await ensureView();
       await follow();
     }
@@ -254,5 +271,6 @@ export function showPlayer(id, url) {
     scrub.removeEventListener('change', onChange);
     document.removeEventListener('keydown', onKey);
     window.removeEventListener('resize', onResize);
+    st.plots.forEach((p) => p.destroy());
   };
 }

@@ -15,11 +15,17 @@ export class TimePlot {
       const f = Math.min(1, Math.max(0, (event.clientX - box.left - this.left / this.dpr) / ((box.width - this.left / this.dpr) || 1)));
       onSeek?.(f * this.end);
     };
-    canvas.addEventListener('pointerdown', (event) => {
-      canvas.setPointerCapture(event.pointerId); this.dragging = true; seek(event);
-    });
-    canvas.addEventListener('pointermove', (event) => { if (this.dragging) seek(event); });
-    canvas.addEventListener('pointerup', () => { this.dragging = false; });
+    const down = (event) => { canvas.setPointerCapture(event.pointerId); this.dragging = true; seek(event); };
+    const move = (event) => { if (this.dragging) seek(event); };
+    const up = () => { this.dragging = false; };
+    canvas.addEventListener('pointerdown', down);
+    canvas.addEventListener('pointermove', move);
+    canvas.addEventListener('pointerup', up);
+    this.destroy = () => {
+      canvas.removeEventListener('pointerdown', down);
+      canvas.removeEventListener('pointermove', move);
+      canvas.removeEventListener('pointerup', up);
+    };
     this.resize();
   }
 

@@ -93,7 +93,7 @@ export function worldFromScenario(s) {
  * serves only drawn): the transform comes from the scale bar and the start circle (the first
  * sample's position), so coordinates are exact to the picture's 0.01 px.
  */
-export function worldFromSvg(text, first) {
+export function worldFromSvg(text, first, last = null) {
   const doc = new DOMParser().parseFromString(text, 'image/svg+xml');
   if (doc.querySelector('parsererror')) return null;
   const wall = PALETTE.wall;
@@ -105,9 +105,16 @@ export function worldFromSvg(text, first) {
   const barText = all('text').map((t) => t.textContent.match(/^([\d.e+-]+) m$/)).find(Boolean);
   if (!startCircle || !goalCircle || !bar || !barText || !first) return null;
   const [, mx, , hx] = bar.getAttribute('d').match(/^M([\d.]+) ([\d.]+)V[\d.]+H([\d.]+)/);
-  const scale = (parseFloat(hx) - parseFloat(mx)) / parseFloat(barText[1]);
+  let scale = (parseFloat(hx) - parseFloat(mx)) / parseFloat(barText[1]);
   if (!(scale > 0)) return null;
   const sx = num(startCircle, 'cx'); const sy = num(startCircle, 'cy');
+  // A finished run's last sample ends the last polyline: a longer baseline than the scale bar.
+  const lines = all('polyline');
+  const end = lines.length ? lines[lines.length - 1].getAttribute('points').trim().split(/\s+/).pop().split(',').map(Number) : null;
+  if (last && end) {
+    const px = Math.hypot(end[0] - sx, end[1] - sy); const m = Math.hypot(last.x - first.x, last.y - first.y);
+    if (px > 200 && m > 0) scale = px / m;
+  }
   const X = (px) => first.x + (px - sx) / scale;
   const Y = (py) => first.y - (py - sy) / scale;
   const obstacles = [];
@@ -164,6 +171,7 @@ export class WorldView {
     this.base = worldBounds(world);
     this.bounds = { ...this.base };
     this.kept = new Int32Array(1024); this.keptN = 0; this.scanned = 0;
+    this.complete = false; // set when no more samples come: the layer then shows the whole path
     this.layer = document.createElement('canvas');
     this.resize();
   }
@@ -253,6 +261,12 @@ export class WorldView {
       const s = 6 * this.dpr;
       g.beginPath(); g.moveTo(gx - s, gy - s); g.lineTo(gx + s, gy + s); g.moveTo(gx - s, gy + s); g.lineTo(gx + s, gy - s);
       g.lineWidth = 2 * this.dpr; g.stroke();
+    }
+    if (this.complete && this.keptN > 1) { // the whole path, faint, to scrub along
+      const t = this.track;
+      g.beginPath();
+      for (let j = 0; j < this.keptN; j += 1) { const k = this.kept[j]; if (j) g.lineTo(this.px(t.x[k]), this.py(t.y[k])); else g.moveTo(this.px(t.x[k]), this.py(t.y[k])); }
+      g.strokeStyle = 'rgba(0,0,0,0.18)'; g.lineWidth = 1.5 * this.dpr; g.lineJoin = 'round'; g.stroke();
     }
     // Scale bar.
     const span = (this.canvas.width / this.scale) / 5;
