@@ -132,7 +132,8 @@ async fn an_unknown_asset_is_a_problem_not_the_page() {
 #[tokio::test]
 async fn the_viewer_is_open_once_keys_exist_and_is_not_in_the_openapi_document() {
     let app = spawn_app().await;
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_culdesac"))
+    // An async child, so the in-process server keeps running meanwhile.
+    let out = tokio::process::Command::new(env!("CARGO_BIN_EXE_culdesac"))
         .args([
             "keys",
             "create",
@@ -144,6 +145,7 @@ async fn the_viewer_is_open_once_keys_exist_and_is_not_in_the_openapi_document()
         ])
         .arg(app.database())
         .output()
+        .await
         .unwrap();
     assert!(
         out.status.success(),
