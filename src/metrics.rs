@@ -302,7 +302,7 @@ pub fn tuning_evaluations(n: u64) {
 /// Counts one submission refused before admission, by `reason`
 /// (`episode_queue_full`, `quota_active_jobs`, `rate_limit_key`, … — see
 /// [`ADMISSION_REASONS`]).
-pub fn admission_refused(reason: &'static str) {
+pub fn admission_refused(reason: &str) {
     REGISTRY.admissions_refused.add(&[reason], 1);
 }
 

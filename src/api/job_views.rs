@@ -166,16 +166,8 @@ pub(super) fn quota_error(
     retry_after_s: Option<u64>,
     detail: String,
 ) -> ApiError {
-    crate::metrics::admission_refused(match name {
-        "active_jobs" => "quota_active_jobs",
-        "steps_per_day" => "quota_steps_per_day",
-        "stored_bytes" => "quota_stored_bytes",
-        "steps_per_episode" => "quota_steps_per_episode",
-        "evaluations_per_job" => "quota_evaluations_per_job",
-        "server_steps_per_day" => "quota_server_steps_per_day",
-        "server_stored_bytes" => "quota_server_stored_bytes",
-        _ => "quota_other",
-    });
+    // `name` is one of the quotas above (never client text): a bounded label.
+    crate::metrics::admission_refused(&format!("quota_{name}"));
     let window = match name.trim_start_matches("server_") {
         "steps_per_day" => ";w=86400",
         _ => "",
