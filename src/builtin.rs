@@ -160,6 +160,12 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
 /// Largest `N` of a generated `trap-N`.
 pub const MAX_TRAP: u64 = 9_999;
 
+/// Every built-in name, for help texts and "no such scenario" messages:
+/// the nine paper worlds, then `trap-N`.
+pub fn known_names() -> String {
+    format!("{}, or trap-N (N from 0 to {MAX_TRAP})", NAMES.join(", "))
+}
+
 /// A generated U-shaped cul-de-sac, `trap-N`: mouth toward the start, the goal
 /// behind its closed end; width 1.2–3 m, depth 1–3 m, tilt ±25°, lateral
 /// offset ±0.6 m, start heading ±10° off the goal line. Deterministic in `n`.

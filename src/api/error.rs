@@ -99,6 +99,20 @@ pub struct ApiError {
     headers: Vec<(header::HeaderName, HeaderValue)>,
 }
 
+/// "there is no scenario with id …", and for a scenario, which ids exist:
+/// every built-in name, and where the stored ones are listed (not the ids
+/// themselves: they may be many, and some belong to other principals).
+fn missing(entity: &str, id: &str) -> String {
+    if entity == "scenario" {
+        format!(
+            "there is no scenario with id {id:?}; the built-in worlds are {}, and GET /v1/scenarios lists the stored ones",
+            crate::builtin::known_names()
+        )
+    } else {
+        format!("there is no {entity} with id {id:?}")
+    }
+}
+
 impl ApiError {
     fn new(status: StatusCode, slug: &'static str, detail: impl Into<String>) -> Self {
         ApiError {
@@ -175,11 +189,7 @@ impl ApiError {
 
     /// 404 for an id nobody stored.
     pub fn not_found(entity: &str, id: &str) -> Self {
-        Self::new(
-            StatusCode::NOT_FOUND,
-            "not-found",
-            format!("there is no {entity} with id {id:?}"),
-        )
+        Self::new(StatusCode::NOT_FOUND, "not-found", missing(entity, id))
     }
 
     /// 404 for an id a request body refers to, with its pointer.
@@ -188,7 +198,7 @@ impl ApiError {
         e.errors.push(FieldProblem {
             pointer: Some(pointer.to_owned()),
             parameter: None,
-            detail: format!("there is no {entity} with id {id:?}"),
+            detail: missing(entity, id),
         });
         e
     }

@@ -443,7 +443,14 @@ fn event_streams(doc: &mut Value) {
                 "required": ["generation", "best_fitness", "mean_fitness", "diversity",
                              "evaluations", "best_genome"],
                 "properties": {
-                    "generation": { "type": "integer", "minimum": 0 },
+                    "generation": { "type": "integer", "minimum": 0,
+                        "description": "The GA's 0-based index of this generation (as `found_in_generation`)." },
+                    "completed": { "type": "integer", "minimum": 1,
+                        "description": "Generations completed with this one (1-based): the job's \
+                        `progress.generation` after it, and this event's SSE `id`. Absent from \
+                        events that earlier versions stored." },
+                    "generations": { "type": "integer", "minimum": 1,
+                        "description": "The job's generation count (absent from events that earlier versions stored)." },
                     "best_fitness": { "type": "number" },
                     "mean_fitness": { "type": "number" },
                     "diversity": { "type": "number" },

@@ -395,8 +395,10 @@ async fn cancel_tuning_job(
 /// The job's progress as server-sent events.
 ///
 /// First the stored `generation` events (`id` = event number, data
-/// `{"generation", "best_fitness", "mean_fitness", "diversity",
-/// "evaluations", "best_genome"}`), then new ones as they are stored, then
+/// `{"generation", "completed", "generations", "best_fitness",
+/// "mean_fitness", "diversity", "evaluations", "best_genome"}`: `generation`
+/// is the GA's 0-based index, `completed` the 1-based count that the job's
+/// `progress.generation` and the event `id` show), then new ones as they are stored, then
 /// exactly one final event: `completed` (`{"controller_id", "result"}`),
 /// `failed` (`{"error"}`) or `cancelled` (`{}`), and the stream ends.
 /// `Last-Event-ID` resumes after that event number.

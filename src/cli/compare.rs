@@ -1,5 +1,5 @@
-//! `culdesac compare`: controllers × scenarios × seeds as one table (JSON on
-//! stdout, optionally Markdown and an SVG grid of the first seed's paths).
+//! `culdesac compare`: controllers × scenarios × seeds as one table (JSON rows
+//! on stdout, optionally Markdown and an SVG grid of the first seed's paths).
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -19,7 +19,8 @@ pub struct CompareArgs {
     /// A JSON file with one scenario or an array of scenarios (added to --builtin).
     #[arg(long)]
     scenarios: Option<PathBuf>,
-    /// A controller kind with default parameters; repeat for several.
+    /// A controller kind with default parameters; repeat for several. Without --controller
+    /// and --controller-file: genetic_fuzzy and pure_fuzzy (the paper's comparison).
     #[arg(long = "controller", value_parser = super::run::parse_kind)]
     controllers: Vec<ControllerKind>,
     /// A controller file (as written by `culdesac tune`, or `{"kind", "params"}`); repeat for several.
@@ -94,7 +95,12 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
         controllers.push((format!("{} ({label})", config.kind().as_str()), config));
     }
     if controllers.is_empty() {
-        controllers.push(("genetic_fuzzy".into(), ControllerConfig::default()));
+        for kind in [ControllerKind::GeneticFuzzy, ControllerKind::PureFuzzy] {
+            controllers.push((
+                kind.as_str().to_string(),
+                super::run::load_controller(kind, None)?,
+            ));
+        }
     }
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(n) = args.threads {
@@ -136,6 +142,6 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
         std::fs::write(path, render_grid(&cells, controllers.len()))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    println!("{}", serde_json::to_string_pretty(&rows)?);
+    super::print_line(&serde_json::to_string_pretty(&rows)?)?;
     Ok(ExitCode::SUCCESS)
 }

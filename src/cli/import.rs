@@ -18,9 +18,21 @@ Every scenario printed builds: it is valid for `culdesac run` and as the service
 A --scen row that does not build (say, start = goal) is skipped and reported on stderr.
 A bare map has no problem: give --start and --goal, --scen, or --world-only.
 
-Formats: text (`W H cell_m` + rows, `?` = occupied), movingai (.map, --cell metres
-per cell, default 1), ros (the map_server YAML; its PGM is read from beside it),
-barn (barn_NNN.json; barn_NNN.txt is read from beside it).
+Formats: text (below), movingai (.map, --cell metres per cell, default 1), ros (the
+map_server YAML; its PGM is read from beside it), barn (barn_NNN.json; barn_NNN.txt is
+read from beside it). Without --format the format is detected from the content.
+
+The text form: a first line `W H cell_m` (width and height in cells, cell side in
+metres), then H rows of W cells, the top row first (the first row is the map's top
+edge, y = H × cell_m; the lower-left corner is at 0,0): `.` free, `#` occupied,
+`?` unknown (imported as occupied). Example (examples/maps/room.txt):
+  8 5 0.5
+  ########
+  #......#
+  #..##..#
+  #......#
+  ########
+A start or goal outside the map is refused.
 Problems from cells start at the cell centre facing the goal, tolerance max(0.25, cell/2).";
 
 #[derive(Debug, Args)]
@@ -110,7 +122,23 @@ fn load(args: &ImportArgs) -> Result<(Format, WorldSpec, Vec<Problem>)> {
         String::from_utf8(bytes.clone())
             .with_context(|| format!("{} is not UTF-8 text", path.display()))
     };
-    let bad = || format!("{} is not a valid {} map", path.display(), format.as_str());
+    // Say how the format was chosen: a JSON file that is not a BARN problem
+    // should not read as "not a valid BARN map" with no hint why BARN.
+    let how = if args.format.is_some() {
+        String::new()
+    } else {
+        format!(
+            " (its format was detected from the content as {}; give --format to choose another)",
+            format.as_str()
+        )
+    };
+    let bad = || {
+        format!(
+            "{} is not a valid {} map{how}",
+            path.display(),
+            format.as_str()
+        )
+    };
     let (world, problems) = match format {
         Format::Text => (
             import::grid_world(import::parse_text(&text()?).with_context(bad)?),
@@ -130,9 +158,18 @@ fn load(args: &ImportArgs) -> Result<(Format, WorldSpec, Vec<Problem>)> {
         }
         Format::Barn => {
             let map = path.with_extension("txt");
-            let imported = import::parse_barn(&text()?, &read_text(&map)?).with_context(|| {
+            let imported = import::parse_barn(
+                &text()?,
+                &read_text(&map).with_context(|| {
+                    format!(
+                        "a BARN problem is read with the {} beside it{how}",
+                        map.display()
+                    )
+                })?,
+            )
+            .with_context(|| {
                 format!(
-                    "{} with {} is not a valid BARN problem",
+                    "{} with {} is not a valid BARN problem{how}",
                     path.display(),
                     map.display()
                 )
@@ -213,10 +250,11 @@ pub fn import(args: ImportArgs) -> Result<ExitCode> {
             args.file.display()
         );
     };
-    let spec = problem.scenario(&world);
-    spec.build()
+    ProblemChecker::new(&world)
+        .context("the imported world is invalid")?
+        .check(&problem)
         .with_context(|| format!("the imported scenario {} is invalid", problem.name))?;
-    print_json(&spec)?;
+    print_json(&problem.scenario(&world))?;
     Ok(ExitCode::SUCCESS)
 }
 

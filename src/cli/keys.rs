@@ -39,12 +39,12 @@ enum KeysCommand {
         #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
         database: PathBuf,
     },
-    /// Revoke a key, by id or by its prefix (`cds_` and 8 characters).
+    /// Revoke a key, by id, by its prefix (`cds_` and 8 characters) or by the token itself.
     Revoke {
         /// The SQLite database file of the service.
         #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
         database: PathBuf,
-        /// The key's id or prefix, as `keys list` shows them.
+        /// The key's id or prefix, as `keys list` shows them, or the whole token.
         key: String,
     },
 }
@@ -102,15 +102,15 @@ pub fn keys(args: KeysArgs) -> Result<ExitCode> {
                     key.name,
                     key.scope.as_str()
                 );
-                println!("{token}");
+                super::print_line(&token)?;
             }
             KeysCommand::List { database } => {
                 let store = open(&database).await?;
                 let keys = store.list_keys().await?;
                 store.close().await;
-                println!("id\tname\tscope\tprefix\tcreated_at\trevoked_at");
+                super::print_line("id\tname\tscope\tprefix\tcreated_at\trevoked_at")?;
                 for k in keys {
-                    println!(
+                    super::print_line(&format!(
                         "{}\t{}\t{}\t{}\t{}\t{}",
                         k.id,
                         k.name,
@@ -118,12 +118,20 @@ pub fn keys(args: KeysArgs) -> Result<ExitCode> {
                         k.prefix,
                         k.created_at,
                         k.revoked_at.as_deref().unwrap_or("-")
-                    );
+                    ))?;
                 }
             }
             KeysCommand::Revoke { database, key } => {
                 let store = open(&database).await?;
-                let revoked = store.revoke_key(&key).await;
+                // A whole token (say, one that leaked) is found by its hash;
+                // what is stored of it is the hash and the shown prefix.
+                let revoked = match culdesac::keys::looks_like_token(&key) {
+                    true => match store.key_by_hash(&culdesac::keys::hash(&key)).await {
+                        Ok(Some(found)) => store.revoke_key(&found.id).await,
+                        other => other,
+                    },
+                    false => store.revoke_key(&key).await,
+                };
                 store.close().await;
                 match revoked? {
                     Some(k) => eprintln!(
@@ -132,6 +140,9 @@ pub fn keys(args: KeysArgs) -> Result<ExitCode> {
                         k.name,
                         k.revoked_at.as_deref().unwrap_or("?")
                     ),
+                    None if culdesac::keys::looks_like_token(&key) => {
+                        bail!("no key has this token")
+                    }
                     None => bail!("no key has the id or prefix {key:?}"),
                 }
             }

@@ -27,7 +27,8 @@ enum Command {
     Run(run::RunArgs),
     /// Tune the navigator's parameters with the GA and write a controller file.
     Tune(tune::TuneArgs),
-    /// Run controllers × scenarios × seeds and print the comparison table.
+    /// Run controllers × scenarios × seeds; print one JSON row per controller × scenario
+    /// (`--markdown` writes the table, `--svg` the trajectory grid).
     Compare(compare::CompareArgs),
     /// Print a built-in scenario (a paper world or `trap-N`) as JSON, ready to edit and `run`.
     Scenario {
@@ -54,7 +55,7 @@ pub fn main() -> ExitCode {
         Command::Tune(args) => tune::tune(args),
         Command::Compare(args) => compare::run(args),
         Command::Scenario { name } => run::load_scenario(None, Some(&name)).and_then(|spec| {
-            println!("{}", serde_json::to_string_pretty(&spec)?);
+            print_line(&serde_json::to_string_pretty(&spec)?)?;
             Ok(ExitCode::SUCCESS)
         }),
         Command::Serve(args) => serve::serve(args),
@@ -65,9 +66,31 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        // The reader went away (`culdesac openapi | head -c 100`): stop
+        // quietly, as Unix tools do, instead of reporting the closed pipe.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("culdesac: {e:#}");
             ExitCode::from(2)
         }
     }
+}
+
+/// Writes `text` and a newline to stdout. Unlike `println!`, which panics
+/// when stdout is a closed pipe, this returns the error, and [`main`] ends
+/// quietly on it.
+pub(crate) fn print_line(text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{text}")?;
+    out.flush()
+}
+
+/// Whether `error` comes from writing to a pipe whose reader has gone.
+fn is_broken_pipe(error: &anyhow::Error) -> bool {
+    error.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }

@@ -15,7 +15,8 @@ pub struct RunArgs {
     /// Scenario JSON file (the service's scenario shape).
     #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
     scenario: Option<PathBuf>,
-    /// Run a built-in world instead: open, corner, u, loop, recursive-u, snail, dead-end, convex-concave, long-wall.
+    /// Run a built-in world instead: open, corner, u, loop, recursive-u, snail, dead-end,
+    /// convex-concave, long-wall, or a generated cul-de-sac trap-N (N from 0 to 9999).
     #[arg(long)]
     builtin: Option<String>,
     /// Controller kind.
@@ -67,7 +68,7 @@ pub(crate) fn load_scenario(path: Option<&PathBuf>, builtin: Option<&str>) -> Re
         return culdesac::builtin::builtin(name).with_context(|| {
             format!(
                 "no built-in scenario {name:?}; known: {}",
-                culdesac::builtin::NAMES.join(", ")
+                culdesac::builtin::known_names()
             )
         });
     }
@@ -173,6 +174,6 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         "outcome": outcome,
         "metrics": report.metrics,
     });
-    println!("{json}");
+    super::print_line(&json.to_string())?;
     Ok(ExitCode::SUCCESS)
 }

@@ -14,12 +14,13 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Debug, Args)]
+#[command(group = clap::ArgGroup::new("training").required(true).multiple(false))]
 pub struct TuneArgs {
     /// A JSON file with one scenario or an array of scenarios to train on.
-    #[arg(long, conflicts_with = "builtin", required_unless_present = "builtin")]
+    #[arg(long, group = "training")]
     scenarios: Option<PathBuf>,
     /// Built-in worlds to train on, comma separated (e.g. u,corner,snail).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', group = "training")]
     builtin: Vec<String>,
     /// Individuals per generation (4–512).
     #[arg(long, default_value_t = 24)]
@@ -42,7 +43,8 @@ pub struct TuneArgs {
     /// Where to save the GA state after each generation (default: OUT with `.state.json`).
     #[arg(long)]
     state: Option<PathBuf>,
-    /// Continue from a saved state (the same scenarios and settings must be given).
+    /// Continue from a saved state. The state records the scenarios and settings it was made
+    /// with; resuming with others is refused.
     #[arg(long)]
     resume: Option<PathBuf>,
     /// Robot overrides applied to every scenario, as JSON (e.g. '{"beam_rays": 1}').
@@ -72,7 +74,104 @@ pub(crate) fn read_scenario_list(path: &Path) -> Result<Vec<ScenarioSpec>> {
         .collect()
 }
 
-fn load_scenarios(args: &TuneArgs) -> Result<(Vec<String>, Vec<Scenario>)> {
+/// The state file `tune` saves after each generation: the GA state and what
+/// it was made from, so that `--resume` with other scenarios or settings is
+/// refused instead of mixing fitness values of two different problems.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateFile {
+    made_from: MadeFrom,
+    state: GaState,
+}
+
+/// Everything that decides a tuning run's generations, except the thread
+/// count (which does not). The generation count is not in it: the state
+/// after generation g is the same whatever count the run was started with,
+/// so a run may be resumed to go on for more generations.
+#[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MadeFrom {
+    scenario_names: Vec<String>,
+    /// SHA-256 of the scenarios' JSON, robot overrides applied: two files
+    /// with the same names but other walls differ here.
+    scenarios_sha256: String,
+    population: usize,
+    seed: u64,
+    episode_seeds: Vec<u64>,
+    max_steps: u64,
+}
+
+impl MadeFrom {
+    /// The fields in which `self` (the saved run) and `now` differ.
+    fn differences(&self, now: &MadeFrom) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut field = |name: &str, saved: String, given: String| {
+            if saved != given {
+                out.push(format!("{name}: saved {saved}, given {given}"));
+            }
+        };
+        field(
+            "scenarios",
+            format!("{:?}", self.scenario_names),
+            format!("{:?}", now.scenario_names),
+        );
+        if self.scenario_names == now.scenario_names {
+            field(
+                "scenario contents (SHA-256)",
+                self.scenarios_sha256.clone(),
+                now.scenarios_sha256.clone(),
+            );
+        }
+        field(
+            "population",
+            self.population.to_string(),
+            now.population.to_string(),
+        );
+        field("seed", self.seed.to_string(), now.seed.to_string());
+        field(
+            "episode seeds",
+            format!("{:?}", self.episode_seeds),
+            format!("{:?}", now.episode_seeds),
+        );
+        field(
+            "max steps",
+            self.max_steps.to_string(),
+            now.max_steps.to_string(),
+        );
+        out
+    }
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Reads a state saved by `tune` and checks that it was made from `now`.
+fn read_state(path: &Path, now: &MadeFrom) -> Result<GaState> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let file: StateFile = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not a state saved by `culdesac tune` (states saved before the run's settings were recorded cannot be resumed)",
+            path.display()
+        )
+    })?;
+    let differences = file.made_from.differences(now);
+    if !differences.is_empty() {
+        bail!(
+            "{} was saved by another tuning run; resume with the same scenarios and settings, or start afresh:\n  {}",
+            path.display(),
+            differences.join("\n  ")
+        );
+    }
+    Ok(file.state)
+}
+
+fn load_scenarios(args: &TuneArgs) -> Result<(Vec<String>, Vec<Scenario>, String)> {
     let mut specs: Vec<ScenarioSpec> = if let Some(path) = &args.scenarios {
         read_scenario_list(path)?
     } else {
@@ -95,7 +194,8 @@ fn load_scenarios(args: &TuneArgs) -> Result<(Vec<String>, Vec<Scenario>)> {
                 .with_context(|| format!("scenario {i} is invalid"))
         })
         .collect::<Result<_>>()?;
-    Ok((names, built))
+    let digest = sha256_hex(&serde_json::to_vec(&specs)?);
+    Ok((names, built, digest))
 }
 
 fn save_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
@@ -108,7 +208,15 @@ fn save_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
 }
 
 pub fn tune(args: TuneArgs) -> Result<ExitCode> {
-    let (names, scenarios) = load_scenarios(&args)?;
+    let (names, scenarios, scenarios_sha256) = load_scenarios(&args)?;
+    let made_from = MadeFrom {
+        scenario_names: names.clone(),
+        scenarios_sha256,
+        population: args.population,
+        seed: args.seed,
+        episode_seeds: args.episode_seeds.clone(),
+        max_steps: args.max_steps,
+    };
     let config = TuningConfig {
         population: args.population,
         generations: args.generations,
@@ -124,10 +232,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         .unwrap_or_else(|| args.out.with_extension("state.json"));
     let mut state: GaState = match &args.resume {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
-            let state: GaState = serde_json::from_str(&text)
-                .with_context(|| format!("{} is not a GA state", path.display()))?;
+            let state = read_state(path, &made_from)?;
             tuning.ga.check_state(&state).with_context(|| {
                 format!("{} does not belong to this tuning run", path.display())
             })?;
@@ -163,7 +268,11 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
             Err(StepError::Finished) => break,
             Err(e) => bail!("tuning stopped: {e}"),
         };
-        save_json(&state_path, &state)?;
+        // The shape of `StateFile`, written from borrows.
+        save_json(
+            &state_path,
+            &serde_json::json!({"made_from": &made_from, "state": &state}),
+        )?;
         let line = format!(
             "best {:.2} · mean {:.2} · diversity {:.3}",
             stats.best_fitness, stats.mean_fitness, stats.diversity
@@ -203,9 +312,9 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         }
     });
     save_json(&args.out, &file)?;
-    println!(
-        "{}",
-        serde_json::json!({"out": args.out, "best_fitness": outcome.best_fitness, "defaults_fitness": defaults_score})
-    );
+    super::print_line(
+        &serde_json::json!({"out": args.out, "best_fitness": outcome.best_fitness, "defaults_fitness": defaults_score})
+            .to_string(),
+    )?;
     Ok(ExitCode::SUCCESS)
 }

@@ -47,9 +47,17 @@ pub fn progress(stats: &GenerationStats, generations: usize) -> Value {
 }
 
 /// The `generation` event of a completed generation.
-pub fn generation_event(stats: &GenerationStats) -> Value {
+///
+/// Three numbers name a generation, each for its own reader: `generation`
+/// is the GA's 0-based index (as `found_in_generation` in the result and the
+/// GA state), `completed` counts the generations done so far (1-based: the
+/// job's `progress.generation` after this event, and this event's SSE `id`,
+/// since generation events come first in a job's log), of `generations`.
+pub fn generation_event(stats: &GenerationStats, generations: usize) -> Value {
     json!({
         "generation": stats.generation,
+        "completed": stats.generation + 1,
+        "generations": generations,
         "best_fitness": stats.best_fitness,
         "mean_fitness": stats.mean_fitness,
         "diversity": stats.diversity,
@@ -169,7 +177,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             .checkpoint_generation(
                 &id,
                 &job.lease_token,
-                &generation_event(&stats),
+                &generation_event(&stats, generations),
                 &saved,
                 &progress(&stats, generations),
             )
