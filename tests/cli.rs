@@ -120,12 +120,20 @@ fn tune(dir: &Path, name: &str, generations: &str, extra: &[&str]) -> serde_json
     serde_json::from_str(&std::fs::read_to_string(out_file).unwrap()).unwrap()
 }
 
+/// The paper worlds `tune` (above) never sees: it trains on `u` and `corner`.
+const UNSEEN: &str = "open,loop,recursive-u,snail,dead-end,convex-concave,long-wall";
+
 #[test]
-fn tune_writes_a_controller_that_run_accepts_and_that_does_not_lose_to_the_defaults() {
+fn tune_writes_a_controller_that_run_accepts_and_that_does_not_lose_to_the_defaults_on_worlds_it_never_saw()
+ {
     let dir = tempfile::tempdir().unwrap();
     let controller = tune(dir.path(), "c.json", "3", &[]);
     let tuning = &controller["tuning"];
+    // The elitism invariant, true by construction: the defaults are
+    // individual 0 of the first generation and the best is never lost, so
+    // the training fitness cannot fall below theirs.
     assert!(tuning["best_fitness"].as_f64() >= tuning["defaults_fitness"].as_f64());
+    assert_eq!(tuning["scenarios"], serde_json::json!(["u", "corner"]));
     let path = dir.path().join("c.json");
     let v = stdout_json(&culdesac(&[
         "run",
@@ -134,7 +142,41 @@ fn tune_writes_a_controller_that_run_accepts_and_that_does_not_lose_to_the_defau
         "--params",
         path.to_str().unwrap(),
     ]));
-    assert!(v["outcome"].is_string());
+    assert_eq!(v["outcome"], "reached_goal", "{v}");
+    // What tuning cannot guarantee: on the seven paper worlds it never saw,
+    // three seeds each, the tuned controller still reaches the goal every
+    // time and scores at least as well as the defaults on average.
+    let rows = stdout_json(&culdesac(&[
+        "compare",
+        "--builtin",
+        UNSEEN,
+        "--controller",
+        "genetic_fuzzy",
+        "--controller-file",
+        path.to_str().unwrap(),
+        "--seeds",
+        "1,2,3",
+    ]));
+    let rows = rows.as_array().unwrap();
+    let (defaults, tuned): (Vec<_>, Vec<_>) = rows
+        .iter()
+        .partition(|r| r["controller"] == "genetic_fuzzy");
+    assert_eq!((defaults.len(), tuned.len()), (7, 7), "{rows:?}");
+    let mean = |rows: &[&serde_json::Value]| {
+        rows.iter()
+            .map(|r| r["mean_score"].as_f64().unwrap())
+            .sum::<f64>()
+            / rows.len() as f64
+    };
+    for r in &tuned {
+        assert_eq!(r["success_rate"], 1.0, "{r}");
+    }
+    assert!(
+        mean(&tuned) >= mean(&defaults),
+        "tuned {:.2} < defaults {:.2} on unseen worlds",
+        mean(&tuned),
+        mean(&defaults)
+    );
 }
 
 #[test]

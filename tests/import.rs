@@ -1,26 +1,43 @@
-//! The map importers on the shared benchmark maps (`../shared/maps`, skipped
-//! with a message when absent), on malformed inputs written inline, and
-//! through the CLI.
+//! The map importers on the shared benchmark maps (`../shared/maps`), on
+//! malformed inputs written inline, and through the CLI.
+//!
+//! The shared maps are not in the repository. A test that needs one is
+//! skipped when it is absent, with a `SKIPPED <test>:` line written straight to the
+//! terminal (past the harness's output capture, so `cargo test` shows it) —
+//! except when `CI` is set: CI runs with `../shared` beside the checkout, so
+//! there an absent map fails the test instead of passing it silently.
 
 use culdesac::import::{self, ImportError, Problem, ProblemChecker};
 use culdesac::world::GridSpec;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 const MAPS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/maps");
 
-/// The shared file or folder `rel`, or `None` (with a message) if absent.
+/// Whether the `CI` environment variable asks for a CI run (set, and not
+/// empty, `0` or `false`).
+fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && !v.eq_ignore_ascii_case("false"))
+}
+
+/// The shared file or folder `rel`, or `None` (reported as skipped) if
+/// absent; in CI an absent map is a failure.
 fn shared(rel: &str) -> Option<PathBuf> {
     let p = Path::new(MAPS).join(rel);
     if p.exists() {
-        Some(p)
-    } else {
-        println!(
-            "SKIPPED: {} is absent (the shared maps live beside the repository)",
-            p.display()
-        );
-        None
+        return Some(p);
     }
+    let why = format!(
+        "{} is absent (the shared maps live beside the repository)",
+        p.display()
+    );
+    assert!(!in_ci(), "CI is set, but {why}");
+    // Not `println!`: the harness would capture that and show nothing. One
+    // write, so the line does not interleave with the harness's own.
+    let test = std::thread::current().name().unwrap_or("?").to_owned();
+    let _ = std::io::stderr().write_all(format!("SKIPPED {test}: {why}\n").as_bytes());
+    None
 }
 
 fn text(p: &Path) -> String {
@@ -34,7 +51,7 @@ fn size(g: &GridSpec) -> (usize, usize) {
 // --- the shared maps -------------------------------------------------------
 
 #[test]
-fn every_barn_world_becomes_15_to_78_rectangles_and_a_scenario_that_builds() {
+fn every_barn_world_becomes_24_to_96_rectangles_and_a_scenario_that_builds() {
     let Some(dir) = shared("barn/maps") else {
         return;
     };
@@ -64,9 +81,10 @@ fn every_barn_world_becomes_15_to_78_rectangles_and_a_scenario_that_builds() {
         assert_eq!(spec.goal_tolerance, Some(1.0));
         spec.build().unwrap_or_else(|e| panic!("{name}: {e}"));
     }
-    // The README counts 15–78 rectangles; the world builder's row-run merge
-    // (src/world/grid.rs) measures 24–96 on these 150 maps.
-    assert!(fewest >= 15 && most <= 96, "{fewest}..{most} rectangles");
+    // The world builder merges row runs first (src/world/grid.rs): 24–96
+    // rectangles per world, as ../shared/maps/README.md says for a row-first
+    // merge (16–81 column-first).
+    assert_eq!((fewest, most), (24, 96), "rectangles per world");
 }
 
 #[test]
@@ -589,7 +607,9 @@ fn an_imported_text_map_with_a_start_and_goal_runs_to_an_outcome() {
     std::fs::write(&scenario, json).unwrap();
     let run = ok_stdout(&culdesac(&["run", scenario.to_str().unwrap()]));
     let v: serde_json::Value = serde_json::from_str(&run).unwrap();
-    assert!(v["outcome"].is_string(), "{v}");
+    // An empty walled room: the navigator drives straight to the goal.
+    assert_eq!(v["outcome"], "reached_goal", "{v}");
+    assert_eq!(v["metrics"]["virtual_episodes"], 0, "{v}");
     // A bare map without a problem explains the choices.
     let out = culdesac(&["import", m]);
     assert!(!out.status.success());
@@ -637,7 +657,9 @@ fn a_barn_import_runs_and_a_scen_import_prints_an_array() {
     ]));
     let v: serde_json::Value = serde_json::from_str(&run).unwrap();
     assert_eq!(v["scenario"], "barn_000");
-    assert!(v["outcome"].is_string(), "{v}");
+    // barn_000 is one of the worlds the navigator solves (docs/MAPS.md),
+    // in 1340 steps: well within the 2000 given.
+    assert_eq!(v["outcome"], "reached_goal", "{v}");
     let out = culdesac(&[
         "import",
         mapf.join("maze-32-32-4.map").to_str().unwrap(),

@@ -66,11 +66,17 @@ async fn a_full_episode_queue_answers_503_with_retry_after_and_only_when_full() 
     // Cancelling one frees a place.
     let page = app.get_json("/v1/episodes").await;
     let id = page["items"][0]["id"].as_str().unwrap().to_owned();
-    app.client
+    let cancel = app
+        .client
         .post(app.url(&format!("/v1/episodes/{id}/cancel")))
         .send()
         .await
         .unwrap();
+    // No worker runs, so the episode is queued: cancelled at once.
+    assert_eq!(cancel.status(), 202);
+    let cancelled: serde_json::Value = cancel.json().await.unwrap();
+    assert_eq!(cancelled["id"], id.as_str());
+    assert_eq!(cancelled["status"], "cancelled", "{cancelled}");
     let r = app
         .post_json("/v1/episodes", &json!({"scenario_id": "open"}))
         .await;

@@ -11,16 +11,8 @@ async fn an_episode_by_scenario_id_runs_the_default_controller_to_an_outcome_wit
     let episode = app.wait_finished(&format!("/v1/episodes/{id}")).await;
     assert_eq!(episode["status"], "completed");
     assert_eq!(episode["controller"]["kind"], "genetic_fuzzy");
-    assert!(
-        [
-            "reached_goal",
-            "collision",
-            "stall",
-            "limit_cycle",
-            "timeout"
-        ]
-        .contains(&episode["outcome"].as_str().unwrap())
-    );
+    // The paper's U, default seed (0): the navigator gets out and reaches the goal.
+    assert_eq!(episode["outcome"], "reached_goal", "{episode}");
     assert!(episode["metrics"]["steps"].as_u64().unwrap() > 0);
     assert!(episode["created_at"].is_string());
     assert_eq!(episode["scenario_id"], "u");

@@ -120,13 +120,46 @@ async fn an_unsupported_accept_is_a_406_problem() {
 #[tokio::test]
 async fn the_plot_is_an_svg_picture_of_the_episode() {
     let app = spawn_app().await;
-    let (id, _) = completed_episode(&app).await;
+    let (id, episode) = completed_episode(&app).await;
     let response = app.get(&format!("/v1/episodes/{id}/plot.svg")).await;
     assert_eq!(response.status(), 200);
     assert_eq!(response.headers()["content-type"], "image/svg+xml");
     let svg = response.text().await.unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-    assert!(svg.contains("reached_goal") || svg.contains(':'));
+    // The title is the caption: the scenario, the outcome, the metrics the
+    // episode reports.
+    let m = &episode["metrics"];
+    let title = format!(
+        "<title>u: reached_goal — {:.0} s · {:.2} m · ",
+        m["time_s"].as_f64().unwrap(),
+        m["path_length_m"].as_f64().unwrap()
+    );
+    assert!(
+        svg.contains(&title),
+        "no {title:?} in {}",
+        svg.chars().take(400).collect::<String>()
+    );
+    let virtual_episodes = m["virtual_episodes"].as_u64().unwrap();
+    assert!(virtual_episodes >= 1, "the U needs a virtual target");
+    assert!(svg.contains(&format!(" · {virtual_episodes} virtual</title>")));
+    // The path is drawn as one polyline per run of samples in one mode
+    // (real, virtual, real, …), each ending on the first sample of the next
+    // run; a last run of a single sample has nothing left to draw.
+    let trajectory = app
+        .get_json(&format!("/v1/episodes/{id}/trajectory?fields=mode"))
+        .await;
+    let modes: Vec<&str> = trajectory["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["mode"].as_str().unwrap())
+        .collect();
+    let mut runs = 1 + modes.windows(2).filter(|w| w[0] != w[1]).count();
+    if modes.len() >= 2 && modes[modes.len() - 1] != modes[modes.len() - 2] {
+        runs -= 1;
+    }
+    assert!(runs >= 2 * virtual_episodes as usize, "{runs} runs");
+    assert_eq!(svg.matches("<polyline ").count(), runs);
     app.stop().await;
 }
 
