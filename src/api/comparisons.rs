@@ -547,6 +547,8 @@ fn render(payload: &ComparisonPayload) -> Result<String, ApiError> {
             spec: &payload.scenarios[*s].spec,
             scenario: &scenarios[*s].1,
             samples,
+            outcome: report.outcome,
+            seed,
             caption: caption(
                 &format!("{} · {}", scenarios[*s].0, controllers[*c].0),
                 report.outcome,

@@ -130,6 +130,8 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
                 spec: &specs[*si],
                 scenario: &scenarios[*si].1,
                 samples,
+                outcome: report.outcome,
+                seed,
                 caption: caption(title, report.outcome, &report.metrics),
             })
             .collect();
