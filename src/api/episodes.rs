@@ -116,6 +116,7 @@ pub(super) fn router() -> OpenApiRouter<AppState> {
         .routes(routes!(create_episode, list_episodes))
         .routes(routes!(get_episode, delete_episode))
         .routes(routes!(cancel_episode))
+        .routes(routes!(get_episode_scenario))
 }
 
 /// The episode view of a job row.
@@ -382,6 +383,30 @@ async fn get_episode(
     };
     reads.insert(Kind::Episode, &id, hit.clone());
     Ok(cache::respond(hit, &headers, JSON, VARY))
+}
+
+/// The scenario an episode runs, as resolved when it was submitted: an
+/// inline scenario, or the stored or built-in one it named by
+/// `scenario_id` (as it was then, even if that scenario has since been
+/// deleted). The shape of a scenario request body, so it can be edited and
+/// submitted again. Another principal's episode is 404, like an unknown one.
+#[utoipa::path(
+    get, path = "/v1/episodes/{id}/scenario", tag = "episodes",
+    params(("id" = String, Path, description = "Episode id")),
+    responses(
+        (status = 200, description = "The episode's scenario", body = ScenarioSpec),
+        (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn get_episode_scenario(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<ScenarioSpec>, ApiError> {
+    let job = find_job(&state, &caller, &id).await?;
+    let payload: EpisodePayload = serde_json::from_value(job.payload)
+        .map_err(|e| ApiError::internal(format!("episode {id} payload: {e}")))?;
+    Ok(Json(payload.scenario))
 }
 
 /// Cancel an episode: a queued one at once, a running one at its next sample.

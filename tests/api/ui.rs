@@ -3,6 +3,7 @@
 //! their content types, and not part of the OpenAPI document.
 
 use crate::helpers::*;
+use serde_json::json;
 
 fn no_redirects() -> reqwest::Client {
     reqwest::Client::builder()
@@ -171,5 +172,81 @@ async fn the_viewer_is_open_once_keys_exist_and_is_not_in_the_openapi_document()
         "{:?}",
         paths.keys().collect::<Vec<_>>()
     );
+    app.stop().await;
+}
+
+/// `culdesac keys create` on the app's database (an async child: the
+/// server runs on this test's thread).
+async fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
+    let out = tokio::process::Command::new(env!("CARGO_BIN_EXE_culdesac"))
+        .args(["keys", "create", "--name", name, "--scope", scope])
+        .arg("--database")
+        .arg(app.database())
+        .output()
+        .await
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap().trim().to_owned()
+}
+
+#[tokio::test]
+async fn an_episode_serves_its_scenario_to_its_owner_only() {
+    let app = spawn_app().await;
+    let inline = json!({
+        "name": "drawn U",
+        "world": {"obstacles": [
+            {"type": "segment", "from": [-1.0, 1.0], "to": [-1.0, 3.0]},
+            {"type": "circle", "center": [2.0, 2.0], "radius": 0.5},
+            {"type": "polygon", "points": [[3.0, 0.0], [4.0, 0.0], [4.0, 1.0]]}]},
+        "start": {"x": 0.0, "y": 0.0, "theta": 1.5},
+        "goal": {"x": 0.0, "y": 5.0},
+        "goal_tolerance": 0.3,
+        "robot": {"beam_rays": 3, "noise_sigma": 0.01}
+    });
+    // Before any key exists the service is open: these episodes are the
+    // anonymous principal's.
+    let drawn = app
+        .submit_episode(json!({"scenario": inline, "max_steps": 5}))
+        .await;
+    let named = app
+        .submit_episode(json!({"scenario_id": "u", "max_steps": 5}))
+        .await;
+    // The inline scenario comes back as it was sent; a named one as resolved.
+    assert_eq!(
+        app.get_json(&format!("/v1/episodes/{drawn}/scenario"))
+            .await,
+        inline
+    );
+    let u = app.get_json("/v1/scenarios/u").await;
+    let resolved = app
+        .get_json(&format!("/v1/episodes/{named}/scenario"))
+        .await;
+    for field in ["name", "world", "start", "goal"] {
+        assert_eq!(resolved[field], u[field], "{field}");
+    }
+    assert!(resolved.get("id").is_none() && resolved.get("source").is_none());
+    // It is a valid request body as it is.
+    let again = app
+        .post_json(
+            "/v1/episodes",
+            &json!({"scenario": resolved, "max_steps": 5}),
+        )
+        .await;
+    assert_eq!(again.status(), 202);
+    assert_problem(app.get("/v1/episodes/no-such-id/scenario").await, 404).await;
+    // Once keys exist, another principal's episode is unknown to a key.
+    let key = create_key(&app, "other", "read").await;
+    let other = app
+        .client
+        .get(app.url(&format!("/v1/episodes/{drawn}/scenario")))
+        .bearer_auth(&key)
+        .send()
+        .await
+        .unwrap();
+    assert_problem(other, 404).await;
     app.stop().await;
 }
