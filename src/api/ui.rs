@@ -55,6 +55,10 @@ const ASSETS: &[Asset] = &[
     asset!("player.js", JS),
     asset!("world.js", JS),
     asset!("plots.js", JS),
+    asset!("editor.js", JS),
+    asset!("new.js", JS),
+    asset!("tuning.js", JS),
+    asset!("comparisons.js", JS),
     asset!("favicon.svg", "image/svg+xml"),
 ];
 

@@ -50,8 +50,12 @@ async function open(viewport) {
   const context = await browser.newContext({ viewport, baseURL: base, bypassCSP: true });
   const page = await context.newPage();
   const errors = [];
-  page.on('console', (m) => { if (m.type() === 'error') errors.push(`console: ${m.text()} (${m.location().url})`); });
+  const allowed = []; // console messages a test expects (the browser logs every 4xx response)
+  page.on('console', (m) => {
+    if (m.type() === 'error' && !allowed.some((re) => re.test(m.text()))) errors.push(`console: ${m.text()} (${m.location().url})`);
+  });
   page.on('pageerror', (e) => errors.push(`page error: ${e.stack || e}`));
+  page.allow = (re) => allowed.push(re);
   page.check = () => assert.deepEqual(errors, [], `errors on ${page.url()}`);
   page.done = async () => { page.check(); await context.close(); };
   return page;
@@ -79,6 +83,8 @@ async function tour(name, url, ready) {
     await ready(page);
     await axe(page, `${name} at ${size}`);
     await shot(page, `${name}-${size}`);
+    // Every control is a native one: no clickable role=button imitations.
+    assert.equal(await page.locator('[role=button]:not(button), [onclick]').count(), 0, `${name}: a non-native button`);
     const overflow = await page.evaluate(() => document.documentElement.scrollWidth - document.documentElement.clientWidth);
     assert.ok(overflow <= 0, `${name} at ${size} scrolls sideways by ${overflow} px`);
     await page.done();
@@ -126,12 +132,215 @@ test('deep link with ?t= opens the player at that time', async () => {
   await page.done();
 });
 
+// The editor, like a user: buttons, fields, the keyboard and the mouse.
+const U = [[[-1, 1], [-1, 3]], [[-1, 3], [1, 3]], [[1, 3], [1, 1]]]; // checked with `culdesac run`
+async function openEditor(page, href = '/ui/new') {
+  await page.goto(href);
+  await page.waitForFunction(() => document.getElementById('start-x').value !== '' && window.culdesacEditor?.spec);
+}
+async function fill(page, selector, value) {
+  await page.locator(selector).fill(String(value));
+}
+async function drawU(page) {
+  for (const [from, to] of U) {
+    await page.getByTestId('add-segment').click();
+    await fill(page, '#shape-from-0', from[0]); await fill(page, '#shape-from-1', from[1]);
+    await fill(page, '#shape-to-0', to[0]); await fill(page, '#shape-to-1', to[1]);
+  }
+  await fill(page, '#goal-x', 0); await fill(page, '#goal-y', 5);
+  await fill(page, '#start-x', 0); await fill(page, '#start-y', 0); await fill(page, '#start-heading', 90);
+}
+async function runAndWait(page, controller) {
+  await page.getByTestId('controller').selectOption(controller);
+  await fill(page, '#new-seed', 1);
+  await page.getByTestId('run').click();
+  await page.waitForURL(/\/ui\/episodes\/[^/?]+/);
+  const id = decodeURIComponent(new URL(page.url()).pathname.split('/').pop());
+  await page.locator('[data-testid=outcome]').filter({ hasNotText: '—' }).waitFor({ timeout: WAIT });
+  return { id, outcome: (await page.getByTestId('outcome').textContent()).trim() };
+}
+
+test('new episode page', () => tour('new', '/ui/new', async (page) => {
+  await page.waitForFunction(() => window.culdesacEditor?.spec);
+}));
+
+test('editor: add, move with the keyboard and the mouse, delete', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  await openEditor(page);
+  await page.getByTestId('add-circle').click();
+  const before = await page.evaluate(() => window.culdesacEditor.spec.world.obstacles[0].center);
+  await page.getByTestId('editor').focus();
+  for (let i = 0; i < 3; i += 1) await page.keyboard.press('ArrowRight');
+  await page.keyboard.press('Shift+ArrowUp');
+  const after = await page.evaluate(() => window.culdesacEditor.spec.world.obstacles[0].center);
+  assert.deepEqual(after.map((v) => Math.round(v * 10) / 10), [before[0] + 0.3, before[1] + 1].map((v) => Math.round(v * 10) / 10));
+  assert.equal(Number(await page.locator('#shape-center-0').inputValue()).toFixed(1), (before[0] + 0.3).toFixed(1));
+  // Drag the goal with the mouse to (2, 1.5): the fields follow.
+  const [gx, gy] = await page.evaluate(() => { const s = window.culdesacEditor.spec.goal; return window.culdesacEditor.toClient(s.x, s.y); });
+  const [tx, ty] = await page.evaluate(() => window.culdesacEditor.toClient(2, 1.5));
+  await page.mouse.move(gx, gy); await page.mouse.down(); await page.mouse.move(tx, ty, { steps: 5 }); await page.mouse.up();
+  assert.ok(Math.abs(Number(await page.locator('#goal-x').inputValue()) - 2) < 0.05);
+  assert.ok(Math.abs(Number(await page.locator('#goal-y').inputValue()) - 1.5) < 0.05);
+  // Turn the start by its handle to face +x.
+  const [hx, hy] = await page.evaluate(() => window.culdesacEditor.toClient(...window.culdesacEditor.headingHandle()));
+  const [ex, ey] = await page.evaluate(() => { const s = window.culdesacEditor.spec.start; return window.culdesacEditor.toClient(s.x + 1, s.y); });
+  await page.mouse.move(hx, hy); await page.mouse.down(); await page.mouse.move(ex, ey, { steps: 5 }); await page.mouse.up();
+  assert.ok(Math.abs(Number(await page.locator('#start-heading').inputValue())) < 1);
+  // Select the circle from the list and delete it with the Delete key.
+  await page.locator('#shapes button').first().click();
+  await page.getByTestId('editor').focus();
+  await page.keyboard.press('Delete');
+  assert.equal(await page.evaluate(() => window.culdesacEditor.spec.world.obstacles.length), 0);
+  await page.done();
+});
+
+test('a map file through the import endpoint becomes the editor world', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  await openEditor(page);
+  await fill(page, '#start-x', 1.5); await fill(page, '#start-y', 1.5);
+  await fill(page, '#goal-x', 6.5); await fill(page, '#goal-y', 4.5);
+  const map = 'type octile\nheight 6\nwidth 8\nmap\n@@@@@@@@\n@......@\n@..@@..@\n@..@@..@\n@......@\n@@@@@@@@\n';
+  await page.locator('#new-file').setInputFiles({ name: 'box.map', mimeType: 'text/plain', buffer: Buffer.from(map) });
+  await page.locator('#drop-note', { hasText: 'box.map (movingai)' }).waitFor();
+  const world = await page.evaluate(() => window.culdesacEditor.spec.world);
+  assert.equal(world.grid.rows.length, 6);
+  assert.equal(world.grid.rows[2], '#..##..#');
+  assert.equal(await page.locator('#new-name').inputValue(), 'box');
+  await shot(page, 'new-imported');
+  await page.done();
+});
+
+test('a validation error is shown at the field its pointer names', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  page.allow(/status of 422/);
+  await openEditor(page);
+  await fill(page, '#goal-tolerance', 50);
+  await page.getByTestId('run').click();
+  const error = page.locator('#goal-tolerance + .field-error');
+  await error.waitFor();
+  assert.equal(await page.locator('#goal-tolerance').getAttribute('aria-invalid'), 'true');
+  assert.match(await error.textContent(), /\S/);
+  assert.match(page.url(), /\/ui\/new$/);
+  await page.done();
+});
+
+test('a drawn U trap: the navigator reaches the goal, pure fuzzy does not', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  await openEditor(page);
+  await drawU(page);
+  const nav = await runAndWait(page, 'genetic_fuzzy');
+  assert.equal(nav.outcome, 'reached_goal');
+  const scenario = await api('GET', `/v1/episodes/${nav.id}/scenario`);
+  assert.deepEqual(scenario.world.obstacles, U.map(([from, to]) => ({ type: 'segment', from, to })));
+  // The path ends at the goal: the last sample, and the drawing at the end.
+  const lines = (await (await fetch(`${base}/v1/episodes/${nav.id}/trajectory?fields=x,y`, { headers: { accept: "application/x-ndjson" } })).text()).trim().split("\n");
+  const last = JSON.parse(lines[lines.length - 1]);
+  assert.ok(Math.hypot(last.x - 0, last.y - 5) <= 0.25, `ends at ${last.x}, ${last.y}`);
+  await page.locator('#metrics').getByText('final goal distance').waitFor();
+  await shot(page, 'u-trap-navigator');
+  // The same world with pure fuzzy, from the player's "Edit a copy".
+  await page.locator('#edit-copy').click();
+  await page.waitForURL(/\/ui\/new\?episode=/);
+  await page.waitForFunction(() => window.culdesacEditor?.spec?.world.obstacles.length === 3);
+  const fuzzy = await runAndWait(page, 'pure_fuzzy');
+  assert.notEqual(fuzzy.outcome, 'reached_goal');
+  await shot(page, 'u-trap-pure-fuzzy');
+  await page.done();
+});
+
+test('tuning list and form', () => tour('tuning', '/ui/tuning', async (page) => {
+  await page.locator('#tuning-scenarios option').first().waitFor({ state: 'attached' });
+}));
+
+let tuned;
+test('a small tuning job: generations appear live, then the controller runs', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  await page.goto('/ui/tuning');
+  await page.locator('#tuning-scenarios option[value=u]').waitFor({ state: 'attached' });
+  await page.locator('#tuning-scenarios').selectOption(['u']);
+  await fill(page, '#tuning-population', 4); await fill(page, '#tuning-generations', 5);
+  await fill(page, '#tuning-seed', 7); await fill(page, '#tuning-max_steps', 3000);
+  await fill(page, '#tuning-episode_seeds', '1');
+  await page.getByTestId('tune').click();
+  await page.waitForURL(/\/ui\/tuning\/[^/]+$/);
+  tuned = decodeURIComponent(new URL(page.url()).pathname.split('/').pop());
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=generations]').dataset.points) >= 3, null, { timeout: WAIT });
+  assert.ok(await page.locator('[data-testid=generations] tbody tr').count() >= 3);
+  await page.getByTestId('run-with-controller').waitFor({ timeout: WAIT });
+  assert.equal(Number(await page.getByTestId('generations').getAttribute('data-points')), 5);
+  assert.ok(await page.locator('#params-rows tr').count() > 10);
+  await axe(page, 'tuning job (completed)');
+  await shot(page, 'tuning-job-desktop');
+  await page.setViewportSize(VIEWPORTS.phone);
+  await shot(page, 'tuning-job-phone');
+  await page.setViewportSize(VIEWPORTS.desktop);
+  const job = await api('GET', `/v1/tuning-jobs/${tuned}`);
+  await page.getByTestId('run-with-controller').click();
+  await page.waitForURL(/\/ui\/new\?controller=/);
+  await page.waitForFunction(() => window.culdesacEditor?.spec);
+  assert.equal(await page.getByTestId('controller').inputValue(), job.controller_id);
+  await page.done();
+});
+
+test('a tuning job can be cancelled from its page', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  const job = await api('POST', '/v1/tuning-jobs', { scenario_ids: ['u', 'snail'], population: 16, generations: 200, seed: 3 });
+  await page.goto(`/ui/tuning/${job.id}`);
+  const cancel = page.locator('#tuning-cancel');
+  await cancel.waitFor();
+  await cancel.focus();
+  await page.keyboard.press('Enter');
+  await page.locator('#tuning-job-status', { hasText: 'cancelled' }).waitFor({ timeout: WAIT });
+  assert.equal((await finished('tuning-jobs', job.id)).status, 'cancelled');
+  assert.ok(await cancel.isHidden());
+  await page.done();
+});
+
+test('comparisons list and form', () => tour('comparisons', '/ui/comparisons', async (page) => {
+  await page.locator('#comparison-controllers input').first().waitFor();
+}));
+
+let comparison;
+test('a comparison: the table sorts by mouse and keyboard, the trajectory grid shows', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  await page.goto('/ui/comparisons');
+  await page.locator('#comparison-scenarios option[value=u]').waitFor({ state: 'attached' });
+  await page.locator('#comparison-controllers input[value=pure_fuzzy]').waitFor();
+  await page.locator('#comparison-scenarios').selectOption(['u', 'snail']);
+  await fill(page, '#comparison-seeds', '1');
+  await page.getByTestId('compare').click();
+  await page.waitForURL(/\/ui\/comparisons\/[^/]+$/);
+  comparison = decodeURIComponent(new URL(page.url()).pathname.split('/').pop());
+  await page.waitForFunction(() => document.getElementById('comparison-table').dataset.rows === '4', null, { timeout: WAIT });
+  const column = (n) => page.$$eval(`#comparison-result-rows tr td:nth-child(${n})`, (tds) => tds.map((td) => td.textContent));
+  const header = page.locator('#comparison-head button', { hasText: 'Mean score' });
+  await header.click();
+  assert.equal(await page.locator('#comparison-head th').nth(8).getAttribute('aria-sort'), 'ascending');
+  const up = (await column(9)).map(Number);
+  assert.deepEqual(up, [...up].sort((a, b) => a - b));
+  await header.focus();
+  await page.keyboard.press('Enter');
+  assert.equal(await page.locator('#comparison-head th').nth(8).getAttribute('aria-sort'), 'descending');
+  const down = (await column(9)).map(Number);
+  assert.deepEqual(down, [...up].reverse());
+  await page.locator('#comparison-plot').waitFor();
+  await page.waitForFunction(() => document.getElementById('comparison-plot').naturalWidth > 0);
+  await page.done();
+});
+
+test('comparison page', () => tour('comparison', `/ui/comparisons/${comparison}`, async (page) => {
+  await page.waitForFunction(() => document.getElementById('comparison-plot').naturalWidth > 0);
+}));
+
 test('unknown page', () => tour('missing', '/ui/nowhere', async (page) => {
   await page.locator('#page-missing:not([hidden])').waitFor();
 }));
 
+// ONLY=regex runs the matching checks (and the setup) while working on one page.
+const only = process.env.ONLY ? new RegExp(process.env.ONLY) : null;
 let failed = 0;
-for (const { name, fn } of tests) {
+const chosen = tests.filter((t) => !only || only.test(t.name) || t.name.startsWith('setup'));
+for (const { name, fn } of chosen) {
   const started = Date.now();
   try {
     await fn();
@@ -145,4 +354,4 @@ for (const { name, fn } of tests) {
 await browser.close();
 console.log(`screenshots: ${shots}`);
 if (failed) process.exit(1);
-console.log(`${tests.length} browser checks passed`);
+console.log(`${chosen.length} browser checks passed`);

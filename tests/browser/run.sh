@@ -18,7 +18,7 @@ target/release/culdesac serve --listen "127.0.0.1:$port" --database "$work/brows
 server=$!
 trap 'kill "$server" 2>/dev/null || true' EXIT
 for _ in $(seq 1 150); do
-  target/release/culdesac healthcheck --url "http://127.0.0.1:$port/readyz" && break
+  target/release/culdesac healthcheck --url "http://127.0.0.1:$port/readyz" 2>/dev/null && break
   sleep 0.2
 done
 echo "screenshots and the server log: $work"

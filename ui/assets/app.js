@@ -4,9 +4,12 @@
 import { apiKey, setApiKey, onUnauthorized, getJson, ApiError, notice } from './api.js';
 import { showEpisodes } from './episodes.js';
 import { showPlayer } from './player.js';
+import { showNew } from './new.js';
+import { showTuningList, showTuningJob } from './tuning.js';
+import { showComparisonList, showComparison } from './comparisons.js';
 
 const $ = (id) => document.getElementById(id);
-const pages = ['page-episodes', 'page-player', 'page-missing'];
+const pages = ['page-episodes', 'page-player', 'page-new', 'page-tuning', 'page-tuning-job', 'page-comparisons', 'page-comparison', 'page-missing'];
 let leave = null; // the current page's clean-up
 
 function show(page) {
@@ -27,6 +30,26 @@ async function route() {
     show('page-player');
     document.title = 'Episode · culdesac';
     leave = showPlayer(decodeURIComponent(m[1]), url);
+  } else if (path === '/ui/new') {
+    show('page-new');
+    document.title = 'New episode · culdesac';
+    leave = showNew(url);
+  } else if (path === '/ui/tuning') {
+    show('page-tuning');
+    document.title = 'Tuning · culdesac';
+    leave = showTuningList(url);
+  } else if ((m = path.match(/^\/ui\/tuning\/([^/]+)$/))) {
+    show('page-tuning-job');
+    document.title = 'Tuning job · culdesac';
+    leave = showTuningJob(decodeURIComponent(m[1]));
+  } else if (path === '/ui/comparisons') {
+    show('page-comparisons');
+    document.title = 'Comparisons · culdesac';
+    leave = showComparisonList(url);
+  } else if ((m = path.match(/^\/ui\/comparisons\/([^/]+)$/))) {
+    show('page-comparison');
+    document.title = 'Comparison · culdesac';
+    leave = showComparison(decodeURIComponent(m[1]));
   } else {
     show('page-missing');
     document.title = 'Not found · culdesac';
@@ -65,17 +88,22 @@ async function refreshHeader() {
   const queue = $('queue');
   if (needKeyShown) return; // refused: ask again once the key changes
   try {
+    const active = (items) => items.filter((e) => e.status === 'queued' || e.status === 'running').length;
     let count = 0;
     let cursor = null;
     let pagesRead = 0;
     do {
       const page = await getJson(`/v1/episodes?limit=100${cursor ? `&cursor=${encodeURIComponent(cursor)}` : ''}`);
-      count += page.items.filter((e) => e.status === 'queued' || e.status === 'running').length;
+      count += active(page.items);
       cursor = page.next_cursor;
       pagesRead += 1;
     } while (cursor && pagesRead < QUEUE_PAGES);
-    queue.textContent = `queue ${cursor ? '≥ ' : ''}${count}`;
-    queue.title = `Queued and running episodes among the ${cursor ? `newest ${pagesRead * 100}` : 'visible'} episodes`;
+    // Tuning jobs and comparisons are few and long: their newest 100 are enough.
+    const [tuning, comparisons] = await Promise.all(['/v1/tuning-jobs?limit=100', '/v1/comparisons?limit=100'].map((p) => getJson(p)));
+    const jobs = active(tuning.items) + active(comparisons.items);
+    const more = cursor || tuning.next_cursor || comparisons.next_cursor;
+    queue.textContent = `queue ${more ? '≥ ' : ''}${count + jobs}`;
+    queue.title = `Queued and running: ${count} episodes (among the ${cursor ? `newest ${pagesRead * 100}` : 'visible'}), ${active(tuning.items)} tuning jobs, ${active(comparisons.items)} comparisons`;
     queue.className = '';
   } catch (error) {
     queue.textContent = error instanceof ApiError && error.status === 401 ? 'queue: key needed' : 'queue ?';

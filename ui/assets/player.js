@@ -2,8 +2,8 @@
 // once as NDJSON (only the fields drawn); a queued or running one is followed live over SSE
 // and, when its `end` event arrives, is the stored replay (same samples, final metrics).
 
-import { getJson, request, ndjson, sse, ApiError, notice, describe } from './api.js';
-import { Track, WorldView, worldFromScenario, worldFromSvg, PALETTE } from './world.js';
+import { getJson, ndjson, sse, ApiError, notice, describe } from './api.js';
+import { Track, WorldView, worldFromScenario, PALETTE } from './world.js';
 import { TimePlot } from './plots.js';
 
 const $ = (id) => document.getElementById(id);
@@ -49,10 +49,10 @@ export function showPlayer(id, url) {
   const base = `/v1/episodes/${encodeURIComponent(id)}`;
 
   $('player-title').textContent = `Episode ${id}`;
+  $('edit-copy').href = `/ui/new?episode=${encodeURIComponent(id)}`;
   $('player-sub').textContent = 'loading…';
   $('outcome').textContent = '—'; $('status').textContent = '—';
   fillList($('metrics'), []); fillList($('now'), []);
-  $('world-note').hidden = true;
   scrub.max = '0'; scrub.value = '0'; clock.textContent = '0.0 s';
   liveTag.hidden = true;
   const blank = $('world').getContext('2d');
@@ -77,6 +77,7 @@ export function showPlayer(id, url) {
 
   function showEpisode(e) {
     st.episode = e;
+    $('edit-copy').href = `/ui/new?episode=${encodeURIComponent(e.id)}&controller=${encodeURIComponent(e.controller_id ?? e.controller.kind)}`;
     const scenario = e.scenario_name ?? e.scenario_id ?? 'inline scenario';
     $('player-title').textContent = `${scenario} · ${e.controller.kind}`;
     $('player-sub').textContent = `episode ${e.id} · seed ${e.seed} · ${e.status}${e.stored_every > 1 ? ` · every ${e.stored_every}th sample stored` : ''}`;
@@ -85,34 +86,14 @@ export function showPlayer(id, url) {
     fillList($('metrics'), e.metrics ? METRICS.map(([k, label, f]) => [label, f(e.metrics[k])]) : []);
   }
 
-  async function resolveWorld(e) {
-    if (e.scenario_id) {
-      try {
-        return worldFromScenario(await getJson(`/v1/scenarios/${encodeURIComponent(e.scenario_id)}`, { signal }));
-      } catch (error) {
-        if (!(error instanceof ApiError) || error.status !== 404) throw error;
-      }
-    }
-    // An inline (or since deleted) scenario: the API serves its world only drawn.
-    const first = { x: track.x[0], y: track.y[0], theta: track.theta[0] };
-    const text = await (await request(`${base}/plot.svg`, { signal })).text();
-    const n = track.n - 1;
-    const last = FINISHED.has(e.status) && n > 0 ? { x: track.x[n], y: track.y[n] } : null;
-    const world = worldFromSvg(text, track.n ? first : null, last);
-    const note = $('world-note');
-    note.hidden = false;
-    note.textContent = world
-      ? 'The scenario was inline: its world is read from the episode\'s picture (plot.svg).'
-      : 'The scenario was inline and its picture could not be read: the world is not drawn.';
-    return world || { obstacles: [], start: null, goal: null, tolerance: 0, robot: worldFromScenario({}).robot, source: 'none' };
-  }
+  // The scenario as the episode resolved it (inline or named), even if since deleted.
+  const resolveWorld = async () => worldFromScenario(await getJson(`${base}/scenario`, { signal }));
 
   async function ensureView() {
     if (st.view || st.world === null) return;
     if (st.world === undefined) {
-      if (!st.episode.scenario_id && !track.n) return; // the picture needs the first sample
       st.world = null; // resolving
-      st.world = await resolveWorld(st.episode);
+      st.world = await resolveWorld();
     }
     st.view = new WorldView($('world'), st.world, track);
     if (!st.live) complete();
@@ -258,7 +239,7 @@ export function showPlayer(id, url) {
       await ensureView();
     } else {
       st.live = true; liveTag.hidden = false;
-      if (e.scenario_id) await ensureView();
+      await ensureView();
       await follow();
     }
   })().catch(fail);

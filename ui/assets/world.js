@@ -1,7 +1,7 @@
 // The world canvas: obstacles (polygons, segments, circles, grid cells), the goal, the path so
 // far coloured by mode, the robot to scale with its heading, its eight sonar beams and the
 // virtual target. Also the trajectory store (typed arrays) and where the world comes from:
-// the scenario (by id) or, for an inline scenario, the episode's picture (plot.svg).
+// the episode's scenario (GET /v1/episodes/{id}/scenario).
 
 export const PALETTE = { // Okabe–Ito, safe for the common colour-vision deficiencies
   real: '#0072B2', virtual: '#D55E00', goal: '#009E73', vt: '#E69F00', beam: '#CC79A7',
@@ -85,66 +85,6 @@ export function worldFromScenario(s) {
     obstacles,
     start: s.start, goal: s.goal, tolerance: s.goal_tolerance ?? 0.25,
     robot: robotOf(s.robot), source: 'scenario',
-  };
-}
-
-/**
- * A world recovered from the episode's SVG picture (for an inline scenario, which the API
- * serves only drawn): the transform comes from the scale bar and the start circle (the first
- * sample's position), so coordinates are exact to the picture's 0.01 px.
- */
-export function worldFromSvg(text, first, last = null) {
-  const doc = new DOMParser().parseFromString(text, 'image/svg+xml');
-  if (doc.querySelector('parsererror')) return null;
-  const wall = PALETTE.wall;
-  const all = (sel) => [...doc.querySelectorAll(sel)];
-  const num = (el, a) => parseFloat(el.getAttribute(a));
-  const startCircle = all('circle').find((c) => c.getAttribute('stroke') === '#7a3db8');
-  const goalCircle = all('circle').find((c) => c.getAttribute('stroke') === '#2e9e44');
-  const bar = all('path').find((p) => /^M[\d.]+ [\d.]+V[\d.]+H[\d.]+V[\d.]+$/.test(p.getAttribute('d') || ''));
-  const barText = all('text').map((t) => t.textContent.match(/^([\d.e+-]+) m$/)).find(Boolean);
-  if (!startCircle || !goalCircle || !bar || !barText || !first) return null;
-  const [, mx, , hx] = bar.getAttribute('d').match(/^M([\d.]+) ([\d.]+)V[\d.]+H([\d.]+)/);
-  let scale = (parseFloat(hx) - parseFloat(mx)) / parseFloat(barText[1]);
-  if (!(scale > 0)) return null;
-  const sx = num(startCircle, 'cx'); const sy = num(startCircle, 'cy');
-  // A finished run's last sample ends the last polyline: a longer baseline than the scale bar.
-  const lines = all('polyline');
-  const end = lines.length ? lines[lines.length - 1].getAttribute('points').trim().split(/\s+/).pop().split(',').map(Number) : null;
-  if (last && end) {
-    const px = Math.hypot(end[0] - sx, end[1] - sy); const m = Math.hypot(last.x - first.x, last.y - first.y);
-    if (px > 200 && m > 0) scale = px / m;
-  }
-  const X = (px) => first.x + (px - sx) / scale;
-  const Y = (py) => first.y - (py - sy) / scale;
-  const obstacles = [];
-  for (const l of all('line')) {
-    if (l.getAttribute('stroke') !== wall) continue;
-    obstacles.push({ type: 'segment', from: [X(num(l, 'x1')), Y(num(l, 'y1'))], to: [X(num(l, 'x2')), Y(num(l, 'y2'))] });
-  }
-  for (const c of all('circle')) {
-    if (c.getAttribute('fill') !== wall) continue;
-    obstacles.push({ type: 'circle', center: [X(num(c, 'cx')), Y(num(c, 'cy'))], radius: num(c, 'r') / scale });
-  }
-  for (const p of all('polygon')) {
-    if (p.getAttribute('fill') !== wall) continue;
-    const points = p.getAttribute('points').trim().split(/\s+/).map((xy) => { const [a, b] = xy.split(',').map(Number); return [X(a), Y(b)]; });
-    obstacles.push({ type: 'polygon', points });
-  }
-  for (const p of all('path')) {
-    if (p.getAttribute('fill') !== wall) continue;
-    for (const m of (p.getAttribute('d') || '').matchAll(/M([\d.-]+) ([\d.-]+)H([\d.-]+)V([\d.-]+)H[\d.-]+Z/g)) {
-      const [x0, yTop, x1, yBottom] = m.slice(1).map(Number);
-      obstacles.push({ type: 'rect', lo: [X(x0), Y(yBottom)], hi: [X(x1), Y(yTop)] });
-    }
-  }
-  return {
-    obstacles,
-    start: { x: first.x, y: first.y, theta: first.theta },
-    goal: { x: X(num(goalCircle, 'cx')), y: Y(num(goalCircle, 'cy')) },
-    tolerance: num(goalCircle, 'r') / scale,
-    robot: { ...robotOf(null), radius: num(startCircle, 'r') / scale },
-    source: 'picture',
   };
 }
 
