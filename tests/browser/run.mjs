@@ -186,8 +186,17 @@ test('editor: add, move with the keyboard and the mouse, delete', async () => {
   const [ex, ey] = await page.evaluate(() => { const s = window.culdesacEditor.spec.start; return window.culdesacEditor.toClient(s.x + 1, s.y); });
   await page.mouse.move(hx, hy); await page.mouse.down(); await page.mouse.move(ex, ey, { steps: 5 }); await page.mouse.up();
   assert.ok(Math.abs(Number(await page.locator('#start-heading').inputValue())) < 1);
+  // Select the start from the list, by keyboard, and move it: the fields follow.
+  await page.locator('#shapes button[data-index=start]').focus();
+  await page.keyboard.press('Enter');
+  const heading = Number(await page.locator('#start-heading').inputValue());
+  await page.getByTestId('editor').focus();
+  await page.keyboard.press('Shift+ArrowLeft');
+  await page.keyboard.press('[');
+  assert.equal(await page.locator('#start-x').inputValue(), '-1');
+  assert.ok(Math.abs(Number(await page.locator('#start-heading').inputValue()) - (heading + 5)) < 0.1);
   // Select the circle from the list and delete it with the Delete key.
-  await page.locator('#shapes button').first().click();
+  await page.locator('#shapes button[data-index="0"]').click();
   await page.getByTestId('editor').focus();
   await page.keyboard.press('Delete');
   assert.equal(await page.evaluate(() => window.culdesacEditor.spec.world.obstacles.length), 0);
@@ -245,6 +254,22 @@ test('a drawn U trap: the navigator reaches the goal, pure fuzzy does not', asyn
   const fuzzy = await runAndWait(page, 'pure_fuzzy');
   assert.notEqual(fuzzy.outcome, 'reached_goal');
   await shot(page, 'u-trap-pure-fuzzy');
+  await page.done();
+});
+
+test('Run plays a running episode live, then as the stored replay', async () => {
+  const page = await open(VIEWPORTS.desktop);
+  await openEditor(page);
+  await fill(page, '#goal-x', 0); await fill(page, '#goal-y', 9000);
+  await fill(page, '#new-max-steps', 1000000); // the most: still running when the player opens
+  await page.getByTestId('run').click();
+  await page.waitForURL(/\/ui\/episodes\/[^/?]+/);
+  await page.locator('#live').waitFor({ state: 'visible' });
+  await page.waitForFunction(() => Number(document.querySelector('[data-testid=scrubber]').max) > 0);
+  assert.equal(await page.getByTestId('play').textContent(), 'Pause');
+  await page.locator('[data-testid=outcome]', { hasText: 'timeout' }).waitFor({ timeout: WAIT });
+  await page.locator('#live').waitFor({ state: 'hidden' });
+  await page.waitForFunction(() => Math.abs(Number(document.querySelector('[data-testid=scrubber]').max) - 100000) < 1, null, { timeout: WAIT });
   await page.done();
 });
 

@@ -123,18 +123,19 @@ export function showNew(url) {
   function renderShapes() {
     const list = $('shapes');
     const obs = spec ? spec.world.obstacles : [];
-    list.replaceChildren(...obs.map((o, i) => {
+    const item = (key, text) => {
       const li = document.createElement('li');
       const b = document.createElement('button');
-      b.type = 'button'; b.textContent = describeShape(o, i);
-      b.setAttribute('aria-pressed', String(editor.selected === i));
-      b.dataset.index = String(i);
+      b.type = 'button'; b.textContent = text;
+      b.setAttribute('aria-pressed', String(editor.selected === key));
+      b.dataset.index = String(key);
       li.append(b);
       return li;
-    }));
+    };
+    list.replaceChildren(item('start', 'Start (arrows move, [ ] turn)'), item('goal', 'Goal'), ...obs.map((o, i) => item(i, describeShape(o, i))));
     if (!obs.length) {
       const li = document.createElement('li'); li.className = 'note';
-      li.textContent = spec?.world.grid ? 'None besides the imported grid.' : 'None: add one with the buttons above the drawing.';
+      li.textContent = spec?.world.grid ? 'No shapes besides the imported grid.' : 'No shapes: add one with the buttons above the drawing.';
       list.append(li);
     }
   }
@@ -187,7 +188,10 @@ export function showNew(url) {
 
   function onShapesClick(event) {
     const b = event.target.closest('button[data-index]');
-    if (b) { editor.select(Number(b.dataset.index)); $('shapes').querySelector(`button[data-index="${b.dataset.index}"]`)?.focus(); }
+    if (!b) return;
+    const key = b.dataset.index;
+    editor.select(key === 'start' || key === 'goal' ? key : Number(key));
+    $('shapes').querySelector(`button[data-index="${key}"]`)?.focus();
   }
 
   function load(s, label) {

@@ -213,7 +213,11 @@ export function showTuningJob(id) {
       const tr = document.createElement('tr');
       const th = document.createElement('th'); th.scope = 'row'; th.textContent = k; tr.append(th);
       cell(tr, show(a[k]), 'num'); cell(tr, show(b[k]), 'num');
-      if (show(a[k]) !== show(b[k])) tr.className = 'changed';
+      if (show(a[k]) !== show(b[k])) { // marked by colour and, for screen readers, in words
+        tr.className = 'changed';
+        const note = document.createElement('span'); note.className = 'sr'; note.textContent = ' (tuned away from the default)';
+        th.append(note);
+      }
       return tr;
     }));
     $('tuning-result').hidden = false;
