@@ -230,6 +230,22 @@ test('a validation error is shown at the field its pointer names', async () => {
   assert.equal(await page.locator('#goal-tolerance').getAttribute('aria-invalid'), 'true');
   assert.match(await error.textContent(), /\S/);
   assert.match(page.url(), /\/ui\/new$/);
+  // An error inside a shape selects it and is shown at its field.
+  await fill(page, '#goal-tolerance', '');
+  await page.getByTestId('add-circle').click();
+  await page.getByTestId('add-segment').click(); // now the segment is selected, not the circle
+  await page.locator('#shapes button[data-index="0"]').click();
+  await fill(page, '#shape-radius', -1);
+  await page.locator('#shapes button[data-index="1"]').click();
+  await page.getByTestId('run').click();
+  await page.locator('#shape-radius + .field-error').waitFor();
+  assert.equal(await page.locator('#shapes button[data-index="0"]').getAttribute('aria-pressed'), 'true');
+  assert.equal(await page.locator('#goal-tolerance + .field-error').count(), 0);
+  // A pointer to a whole object (the start inside the circle) lands on its first field.
+  await fill(page, '#shape-radius', 50);
+  await page.getByTestId('run').click();
+  await page.locator('#start-x + .field-error').waitFor();
+  assert.equal(await page.locator('#shape-radius + .field-error').count(), 0);
   await page.done();
 });
 

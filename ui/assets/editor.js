@@ -253,7 +253,7 @@ export class Editor {
       g.strokeStyle = on ? PALETTE.real : PALETTE.wall; g.fillStyle = on ? 'rgba(0,114,178,0.35)' : PALETTE.wall;
       g.lineWidth = (on ? 4 : 3) * d;
       g.beginPath();
-      if (o.type === 'segment') { g.moveTo(this.px(o.from[0]), this.py(o.from[1])); g.lineTo(this.px(o.to[0]), this.py(o.to[1])); g.stroke(); } else if (o.type === 'circle') { g.arc(this.px(o.center[0]), this.py(o.center[1]), o.radius * this.scale, 0, 2 * Math.PI); g.fill(); if (on) g.stroke(); } else {
+      if (o.type === 'segment') { g.moveTo(this.px(o.from[0]), this.py(o.from[1])); g.lineTo(this.px(o.to[0]), this.py(o.to[1])); g.stroke(); } else if (o.type === 'circle') { g.arc(this.px(o.center[0]), this.py(o.center[1]), Math.max(0, o.radius) * this.scale, 0, 2 * Math.PI); g.fill(); if (on) g.stroke(); /* a radius typed ≤ 0 is a point: the service says why */ } else {
         o.points.forEach((p, k) => (k ? g.lineTo(this.px(p[0]), this.py(p[1])) : g.moveTo(this.px(p[0]), this.py(p[1]))));
         g.closePath(); g.fill(); if (on) g.stroke();
       }
@@ -263,7 +263,7 @@ export class Editor {
       }
     });
     // Goal and tolerance.
-    const gx = this.px(s.goal.x); const gy = this.py(s.goal.y); const tol = (s.goal_tolerance ?? 0.25) * this.scale;
+    const gx = this.px(s.goal.x); const gy = this.py(s.goal.y); const tol = Math.max(0, s.goal_tolerance ?? 0.25) * this.scale;
     g.beginPath(); g.arc(gx, gy, tol, 0, 2 * Math.PI); g.fillStyle = 'rgba(0,158,115,0.18)'; g.fill();
     g.strokeStyle = PALETTE.goal; g.lineWidth = (this.selected === 'goal' ? 3 : 1.5) * d; g.stroke();
     const k = 6 * d;

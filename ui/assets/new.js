@@ -235,7 +235,9 @@ export function showNew(url) {
       const p = e.pointer || '';
       // The field whose pointer is the longest prefix of the error's (on a segment boundary).
       const target = inputs.filter((el) => p === el.dataset.pointer || p.startsWith(`${el.dataset.pointer}/`))
-        .sort((a, b) => b.dataset.pointer.length - a.dataset.pointer.length)[0];
+        .sort((a, b) => b.dataset.pointer.length - a.dataset.pointer.length)[0]
+      // A pointer to a whole object (a shape, the start): its first field.
+      ?? (p ? inputs.find((el) => el.dataset.pointer.startsWith(`${p}/`)) : undefined);
       if (!target) { rest.push(e); return; }
       const msg = document.createElement('span');
       msg.className = 'field-error'; msg.id = `new-error-${n}`; msg.textContent = e.detail;

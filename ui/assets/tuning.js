@@ -42,7 +42,9 @@ export function showFieldErrors(form, box, problem) {
   errors.forEach((e, n) => {
     const p = e.pointer || '';
     const target = inputs.filter((el) => p === el.dataset.pointer || p.startsWith(`${el.dataset.pointer}/`))
-      .sort((a, b) => b.dataset.pointer.length - a.dataset.pointer.length)[0];
+      .sort((a, b) => b.dataset.pointer.length - a.dataset.pointer.length)[0]
+      // A pointer to a whole object (a shape, the start): its first field.
+      ?? (p ? inputs.find((el) => el.dataset.pointer.startsWith(`${p}/`)) : undefined);
     if (!target) { rest.push(e); return; }
     const msg = document.createElement('span');
     msg.className = 'field-error'; msg.id = `${form.id}-error-${n}`; msg.textContent = e.detail;
