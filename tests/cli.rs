@@ -204,3 +204,122 @@ fn tune_resumed_from_a_saved_state_ends_where_an_uninterrupted_run_does() {
         full["tuning"]["best_fitness"]
     );
 }
+
+#[test]
+fn tune_refuses_to_resume_a_state_saved_with_other_scenarios_or_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("partial.state.json");
+    tune(
+        dir.path(),
+        "partial.json",
+        "1",
+        &["--state", state.to_str().unwrap()],
+    );
+    let out = dir.path().join("other.json");
+    let (state, out) = (state.to_str().unwrap(), out.to_str().unwrap());
+    // Other scenarios (u,snail instead of u,corner), then another GA seed:
+    // each refused, naming what differs, and no controller is written.
+    for (flag, value, named) in [
+        (
+            "--builtin",
+            "u,snail",
+            r#"scenarios: saved ["u", "corner"], given ["u", "snail"]"#,
+        ),
+        ("--seed", "10", "seed: saved 9, given 10"),
+    ] {
+        let mut args = vec![
+            "tune",
+            "--builtin",
+            "u,corner",
+            "--population",
+            "6",
+            "--generations",
+            "2",
+            "--seed",
+            "9",
+            "--episode-seeds",
+            "1",
+            "--max-steps",
+            "4000",
+            "--out",
+            out,
+            "--resume",
+            state,
+        ];
+        let at = args.iter().position(|a| *a == flag).unwrap();
+        args[at + 1] = value;
+        let result = culdesac(&args);
+        let stderr = String::from_utf8_lossy(&result.stderr);
+        assert_eq!(result.status.code(), Some(2), "{flag} {value}: {stderr}");
+        assert!(
+            stderr.contains("was saved by another tuning run"),
+            "{stderr}"
+        );
+        assert!(stderr.contains(named), "{flag} {value}: {stderr}");
+        assert!(!Path::new(out).exists());
+    }
+}
+
+#[test]
+fn tune_without_training_worlds_names_both_ways_to_give_them() {
+    let out = culdesac(&["tune", "--out", "never.json"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr.contains("<--scenarios <SCENARIOS>|--builtin <BUILTIN>>"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_reader_that_closes_the_pipe_early_ends_the_command_quietly() {
+    use std::io::Read;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_culdesac"))
+        .arg("openapi")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read the first 100 bytes, as `head -c 100` would, then close the pipe.
+    let mut first = [0u8; 100];
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(first.starts_with(b"{"));
+    assert!(out.status.success(), "{:?}", out.status);
+    assert_eq!(String::from_utf8_lossy(&out.stderr), "");
+}
+
+#[test]
+fn import_refuses_a_goal_off_the_map_and_names_the_maps_extent() {
+    let map = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/maps/room.txt");
+    let out = culdesac(&["import", map, "--start", "1.5,2.5,0", "--goal", "9,2.5"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr.contains(
+            "/goal: the goal (9, 2.5) is outside the map, which spans x 0 to 8 and y 0 to 5 (metres)"
+        ),
+        "{stderr}"
+    );
+    // The README's problem on the same map imports, and the navigator escapes its U.
+    let spec = culdesac(&["import", map, "--start", "1.5,2.5,0", "--goal", "6.75,2.5"]);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("room.json");
+    std::fs::write(&path, &stdout_json(&spec).to_string()).unwrap();
+    let run = stdout_json(&culdesac(&["run", path.to_str().unwrap()]));
+    assert_eq!(run["outcome"], "reached_goal");
+}
+
+#[test]
+fn import_says_which_format_it_detected_when_the_file_is_not_that_format() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"a": 1}"#).unwrap();
+    let out = culdesac(&["import", bad.to_str().unwrap(), "--world-only"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr.contains("detected from the content as barn; give --format to choose another"),
+        "{stderr}"
+    );
+}

@@ -97,7 +97,27 @@ async fn a_builtin_scenario_is_found_by_its_name() {
 async fn an_unknown_scenario_id_is_a_404_problem() {
     let app = spawn_app().await;
     let body = assert_problem(app.get("/v1/scenarios/nope").await, 404).await;
-    assert!(body["detail"].as_str().unwrap().contains("nope"));
+    let detail = body["detail"].as_str().unwrap();
+    assert!(detail.contains("nope"));
+    // …and says which ids exist: every built-in, and where the stored ones are.
+    assert!(
+        detail.contains("open, corner, u, loop, recursive-u, snail, dead-end, convex-concave, long-wall, or trap-N (N from 0 to 9999)"),
+        "{detail}"
+    );
+    assert!(detail.contains("GET /v1/scenarios"), "{detail}");
+    // The same words where a request body names an unknown scenario.
+    let body = assert_problem(
+        app.post_json("/v1/episodes", &serde_json::json!({"scenario_id": "snial"}))
+            .await,
+        404,
+    )
+    .await;
+    assert!(
+        body["detail"]
+            .as_str()
+            .unwrap()
+            .contains("the built-in worlds are open, corner")
+    );
     app.stop().await;
 }
 

@@ -70,6 +70,10 @@ async fn the_events_stream_follows_live_generations_and_replays_them_in_the_same
         assert_eq!(e.id.as_deref(), Some((i + 1).to_string().as_str()));
         let data: Value = serde_json::from_str(&e.data).unwrap();
         assert_eq!(data["generation"], i);
+        // One numbering for people: `completed` is the event id and the
+        // job's progress.generation after it.
+        assert_eq!(data["completed"], i + 1);
+        assert_eq!(data["generations"], 3);
         assert!(data["best_fitness"].is_f64());
     }
     assert_eq!(last.event, "completed");
