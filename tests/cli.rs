@@ -305,7 +305,7 @@ fn import_refuses_a_goal_off_the_map_and_names_the_maps_extent() {
     let spec = culdesac(&["import", map, "--start", "1.5,2.5,0", "--goal", "6.75,2.5"]);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("room.json");
-    std::fs::write(&path, &stdout_json(&spec).to_string()).unwrap();
+    std::fs::write(&path, stdout_json(&spec).to_string()).unwrap();
     let run = stdout_json(&culdesac(&["run", path.to_str().unwrap()]));
     assert_eq!(run["outcome"], "reached_goal");
 }
