@@ -133,3 +133,15 @@ export function describe(error) {
   if (error?.name === 'AbortError') return '';
   return `The service did not answer: ${error?.message || error}`;
 }
+
+/**
+ * The form field a problem's JSON pointer names: the field whose
+ * `data-pointer` is the longest prefix of it (on a segment boundary), or,
+ * for a pointer to a whole object (a shape, the start), its first field.
+ */
+export function fieldFor(inputs, pointer) {
+  const p = pointer || '';
+  return inputs.filter((el) => p === el.dataset.pointer || p.startsWith(`${el.dataset.pointer}/`))
+    .sort((a, b) => b.dataset.pointer.length - a.dataset.pointer.length)[0]
+    ?? (p ? inputs.find((el) => el.dataset.pointer.startsWith(`${p}/`)) : undefined);
+}

@@ -4,7 +4,7 @@
 // which follows the run live. The server's validation errors are shown at the field their JSON
 // pointer names (`errors[].pointer`), the rest in a list above the Run button.
 
-import { getJson, request, ApiError, notice, describe } from './api.js';
+import { getJson, request, ApiError, notice, describe, fieldFor } from './api.js';
 import { Editor } from './editor.js';
 import { navigate } from './app.js';
 
@@ -232,12 +232,7 @@ export function showNew(url) {
     const inputs = [...document.querySelectorAll('#page-new [data-pointer]')];
     let first = null;
     errors.forEach((e, n) => {
-      const p = e.pointer || '';
-      // The field whose pointer is the longest prefix of the error's (on a segment boundary).
-      const target = inputs.filter((el) => p === el.dataset.pointer || p.startsWith(`${el.dataset.pointer}/`))
-        .sort((a, b) => b.dataset.pointer.length - a.dataset.pointer.length)[0]
-      // A pointer to a whole object (a shape, the start): its first field.
-      ?? (p ? inputs.find((el) => el.dataset.pointer.startsWith(`${p}/`)) : undefined);
+      const target = fieldFor(inputs, e.pointer);
       if (!target) { rest.push(e); return; }
       const msg = document.createElement('span');
       msg.className = 'field-error'; msg.id = `new-error-${n}`; msg.textContent = e.detail;

@@ -3,7 +3,7 @@
 // generation on a chart and in a table; cancel; once completed, the tuned controller's
 // parameters beside the defaults and a link to run it).
 
-import { getJson, request, sse, ApiError, notice, describe } from './api.js';
+import { getJson, request, sse, ApiError, notice, describe, fieldFor } from './api.js';
 import { navigate } from './app.js';
 import { PALETTE } from './world.js';
 
@@ -40,11 +40,7 @@ export function showFieldErrors(form, box, problem) {
   const rest = [];
   let first = null;
   errors.forEach((e, n) => {
-    const p = e.pointer || '';
-    const target = inputs.filter((el) => p === el.dataset.pointer || p.startsWith(`${el.dataset.pointer}/`))
-      .sort((a, b) => b.dataset.pointer.length - a.dataset.pointer.length)[0]
-      // A pointer to a whole object (a shape, the start): its first field.
-      ?? (p ? inputs.find((el) => el.dataset.pointer.startsWith(`${p}/`)) : undefined);
+    const target = fieldFor(inputs, e.pointer);
     if (!target) { rest.push(e); return; }
     const msg = document.createElement('span');
     msg.className = 'field-error'; msg.id = `${form.id}-error-${n}`; msg.textContent = e.detail;
