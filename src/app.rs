@@ -83,7 +83,7 @@ use tower::ServiceExt;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 
 use crate::api::{AppState, ReadCache, metrics_router, router};
-use crate::config::{HttpConfig, ServiceConfig, parse_cors_origin};
+use crate::config::{HttpConfig, Limits, ServiceConfig, parse_cors_origin};
 use crate::jobs::{Hub, Workers};
 use crate::retention::Retention;
 use crate::store::Store;
@@ -107,9 +107,9 @@ impl Service {
             .map_err(anyhow::Error::msg)
             .context("bad HTTP configuration")?;
         let cors = cors_layer(&config.http.cors_origins).map_err(anyhow::Error::msg)?;
-        let store = Store::open(&config.database)
+        let store = Store::connect(&config.database)
             .await
-            .with_context(|| format!("cannot open the database {}", config.database.display()))?;
+            .with_context(|| format!("cannot open the database {}", config.database))?;
         let keyed = store.any_active_key().await?;
         if !keyed && !config.listen.ip().is_loopback() {
             if !config.limits.allow_anonymous {
@@ -118,7 +118,7 @@ impl Service {
                      use and read everything. Create a key first (`culdesac keys create --database {} \
                      --name NAME --scope admin`), or pass --allow-anonymous to run open",
                     config.listen,
-                    config.database.display()
+                    config.database
                 );
             }
             tracing::warn!(listen = %config.listen, "running open on a non-loopback address (--allow-anonymous): no API key exists, every client is an administrator");
@@ -140,7 +140,7 @@ impl Service {
             None => None,
         };
         let shutdown = CancellationToken::new();
-        let hub = Hub::new();
+        let (hub, relay) = Hub::relayed(&store, shutdown.clone()).await?;
         let workers =
             Workers::start(store.clone(), hub.clone(), &config.limits, shutdown.clone()).await?;
         let reads = Arc::new(ReadCache::default());
@@ -176,6 +176,9 @@ impl Service {
             serve(listener, app, &http, stop).await;
             workers.join().await;
             if let Some(task) = retention_task {
+                let _ = task.await;
+            }
+            if let Some(task) = relay {
                 let _ = task.await;
             }
             store.close().await;
@@ -668,4 +671,116 @@ impl AsyncWrite for Watched {
     ) -> Poll<std::io::Result<()>> {
         Pin::new(&mut self.inner).poll_shutdown(cx)
     }
+}
+
+/// A process that runs workers and no API (`culdesac worker`): it claims jobs
+/// from the shared database like a `serve` process's workers do, and serves
+/// only `GET /healthz` on its optional health address, for an orchestrator.
+///
+/// `/healthz` answers 200 while the worker loops run and the database
+/// answers, 503 otherwise (also once shutting down), so a probe restarts a
+/// worker that lost its database. SIGTERM (the token) stops claiming, hands
+/// running jobs back to the queue at a safe point (resumable), and closes
+/// the store, exactly as `serve` does.
+pub struct WorkerProcess {
+    health_addr: Option<SocketAddr>,
+    shutdown: CancellationToken,
+    task: JoinHandle<anyhow::Result<()>>,
+}
+
+impl WorkerProcess {
+    /// Opens the database, requeues expired leases, starts the workers
+    /// `limits` asks for, and the health listener if `health_listen` is set.
+    pub async fn start(
+        database: &crate::store::Database,
+        limits: &Limits,
+        health_listen: Option<SocketAddr>,
+    ) -> anyhow::Result<WorkerProcess> {
+        let store = Store::connect(database)
+            .await
+            .with_context(|| format!("cannot open the database {database}"))?;
+        let health = match health_listen {
+            Some(addr) => Some(
+                TcpListener::bind(addr)
+                    .await
+                    .with_context(|| format!("cannot listen on {addr} (health)"))?,
+            ),
+            None => None,
+        };
+        let health_addr = health.as_ref().map(TcpListener::local_addr).transpose()?;
+        let shutdown = CancellationToken::new();
+        let (hub, relay) = Hub::relayed(&store, shutdown.clone()).await?;
+        crate::metrics::init();
+        let workers = Workers::start(store.clone(), hub, limits, shutdown.clone()).await?;
+        let ready = workers.ready_flag();
+        let health_task = health.map(|listener| {
+            let app = axum::Router::new()
+                .route("/healthz", axum::routing::get(worker_health))
+                .with_state((store.clone(), ready));
+            let stop = shutdown.clone();
+            tokio::spawn(async move {
+                let served = axum::serve(listener, app)
+                    .with_graceful_shutdown(stop.cancelled_owned())
+                    .await;
+                if let Err(e) = served {
+                    tracing::error!(error = %e, "health listener failed");
+                }
+            })
+        });
+        let stop = shutdown.clone();
+        let task = tokio::spawn(async move {
+            // `join` marks the workers not ready: only once stopping.
+            stop.cancelled().await;
+            workers.join().await;
+            for task in [relay, health_task].into_iter().flatten() {
+                let _ = task.await;
+            }
+            store.close().await;
+            tracing::info!("stopped");
+            Ok(())
+        });
+        tracing::info!(database = %database, "worker running");
+        Ok(WorkerProcess {
+            health_addr,
+            shutdown,
+            task,
+        })
+    }
+
+    /// The bound health address (the real port when 0 was asked for).
+    pub fn health_addr(&self) -> Option<SocketAddr> {
+        self.health_addr
+    }
+
+    /// A token that stops the workers when cancelled.
+    pub fn shutdown_token(&self) -> CancellationToken {
+        self.shutdown.clone()
+    }
+
+    /// Waits until the workers stopped (after the token fired).
+    pub async fn wait(self) -> anyhow::Result<()> {
+        self.task.await.context("the worker task panicked")?
+    }
+}
+
+/// `GET /healthz` of a worker process.
+async fn worker_health(
+    axum::extract::State((store, ready)): axum::extract::State<(
+        Store,
+        Arc<std::sync::atomic::AtomicBool>,
+    )>,
+) -> (axum::http::StatusCode, axum::Json<serde_json::Value>) {
+    let workers = ready.load(std::sync::atomic::Ordering::Acquire);
+    let database = store.ping().await.is_ok();
+    let status = if workers && database {
+        axum::http::StatusCode::OK
+    } else {
+        axum::http::StatusCode::SERVICE_UNAVAILABLE
+    };
+    let body = serde_json::json!({
+        "status": if status.is_success() { "ok" } else { "unavailable" },
+        "workers": workers,
+        "database": database,
+    });
+    (status, axum::Json(body))
 }

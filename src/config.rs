@@ -3,10 +3,9 @@
 //! a test) to [`crate::app::Service::start`].
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::time::Duration;
 
-use crate::store::Quotas;
+use crate::store::{Database, Quotas};
 
 /// Everything [`crate::app::Service`] needs to run.
 #[derive(Clone, Debug)]
@@ -14,8 +13,9 @@ pub struct ServiceConfig {
     /// Address to bind; port 0 picks a free one (the bound address is
     /// reported by [`crate::app::Service::addr`]).
     pub listen: SocketAddr,
-    /// The SQLite file, created and migrated on first start.
-    pub database: PathBuf,
+    /// The SQLite file (created and migrated on first start) or the
+    /// PostgreSQL database (migrated on first start).
+    pub database: Database,
     /// Limits and pool sizes.
     pub limits: Limits,
     /// A second address serving only `GET /metrics`, without auth (for a

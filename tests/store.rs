@@ -1,19 +1,28 @@
-//! The storage layer and job queue against a real SQLite file.
+//! The storage layer and job queue against a real SQLite file and a real
+//! PostgreSQL database: every test runs on both backends (the `sqlite::` and
+//! `postgres::` modules at the end), because the tests are the proof that
+//! the backends agree.
 //!
-//! Each test opens a fresh file in a temporary directory. Guarantees are
-//! checked through the `Store` API and, where the API cannot see them (rows
-//! that must be gone, migration bookkeeping), with plain SQL on a separate
-//! connection, as a trusted queue is checked after killing its workers.
+//! Each test opens a fresh file in a temporary directory, or a fresh
+//! PostgreSQL database (`support/postgres.rs`: `CULDESAC_TEST_POSTGRES`, and
+//! skipped loudly without a server unless `CULDESAC_REQUIRE_POSTGRES` or `CI`
+//! is set). Guarantees are checked through the `Store` API and, where the API
+//! cannot see them (rows that must be gone, migration bookkeeping), with
+//! plain SQL on a separate connection, as a trusted queue is checked after
+//! killing its workers.
+
+#[path = "support/postgres.rs"]
+mod pg;
 
 use std::collections::HashSet;
-use std::path::Path;
 use std::time::Duration;
 
 use culdesac::store::{
-    EnqueueOptions, JobKind, JobStatus, LeaseStatus, NewController, Owner, PageRequest, Sees,
-    Store, StoreError,
+    Backend, EnqueueOptions, JobKind, JobStatus, LeaseStatus, NewController, Owner, PageRequest,
+    Sees, Store, StoreError,
 };
 use serde_json::json;
+use sqlx::postgres::PgPool;
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
 use tempfile::TempDir;
 
@@ -23,23 +32,98 @@ const LONG: Duration = Duration::from_secs(60);
 const SHORT: Duration = Duration::from_millis(50);
 const PAST_SHORT: Duration = Duration::from_millis(80);
 
-async fn fresh() -> (TempDir, Store) {
-    let dir = tempfile::tempdir().expect("temporary directory");
-    let store = Store::open(&dir.path().join("culdesac.db"))
-        .await
-        .expect("open store");
-    (dir, store)
+/// Where one test's store lives: a temporary SQLite file or a fresh
+/// PostgreSQL database (dropped with this).
+enum Place {
+    Sqlite(TempDir),
+    Postgres(pg::PgDatabase),
 }
 
-/// A plain connection pool on the same file, for checks the API cannot make.
-async fn raw(dir: &TempDir) -> SqlitePool {
-    SqlitePool::connect_with(SqliteConnectOptions::new().filename(db_path(dir.path())))
-        .await
-        .expect("raw connection")
+/// One test's database and its store.
+struct TestDb {
+    place: Place,
+    store: Store,
 }
 
-fn db_path(dir: &Path) -> std::path::PathBuf {
-    dir.join("culdesac.db")
+impl TestDb {
+    async fn sqlite() -> TestDb {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let store = Store::open(&dir.path().join("culdesac.db"))
+            .await
+            .expect("open store");
+        TestDb {
+            place: Place::Sqlite(dir),
+            store,
+        }
+    }
+
+    /// `None` (after a loud message) when PostgreSQL is absent and optional.
+    async fn postgres(test: &str) -> Option<TestDb> {
+        let db = pg::PgDatabase::create(test).await?;
+        let store = Store::open_postgres(&db.url).await.expect("open store");
+        Some(TestDb {
+            place: Place::Postgres(db),
+            store,
+        })
+    }
+
+    /// The place and a clone of its store (what the tests were written
+    /// against: a directory and a store).
+    fn split(&self) -> (&TestDb, Store) {
+        (self, self.store.clone())
+    }
+
+    fn backend(&self) -> Backend {
+        self.store.backend()
+    }
+
+    /// Another store on the same database (its own connection pool).
+    async fn reopen(&self) -> Store {
+        match &self.place {
+            Place::Sqlite(dir) => Store::open(&dir.path().join("culdesac.db")).await,
+            Place::Postgres(db) => Store::open_postgres(&db.url).await,
+        }
+        .expect("reopen store")
+    }
+
+    /// The backend's migrations directory.
+    fn migrations(&self) -> &'static str {
+        match self.backend() {
+            Backend::Sqlite => "migrations/sqlite",
+            Backend::Postgres => "migrations/postgres",
+        }
+    }
+}
+
+/// A plain connection pool on the same database, for checks the API cannot make.
+enum Raw {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
+/// Runs `$body` with `$p` bound to the raw pool of either backend.
+macro_rules! on_raw {
+    ($raw:expr, $p:ident => $body:expr) => {
+        match &$raw {
+            Raw::Sqlite($p) => $body,
+            Raw::Postgres($p) => $body,
+        }
+    };
+}
+
+async fn raw(db: &TestDb) -> Raw {
+    match &db.place {
+        Place::Sqlite(dir) => Raw::Sqlite(
+            SqlitePool::connect_with(
+                SqliteConnectOptions::new().filename(dir.path().join("culdesac.db")),
+            )
+            .await
+            .expect("raw connection"),
+        ),
+        Place::Postgres(db) => {
+            Raw::Postgres(PgPool::connect(&db.url).await.expect("raw connection"))
+        }
+    }
 }
 
 async fn enqueue(store: &Store, kind: JobKind, n: u64) -> String {
@@ -51,16 +135,12 @@ async fn enqueue(store: &Store, kind: JobKind, n: u64) -> String {
         .id
 }
 
-async fn count(pool: &SqlitePool, sql: &'static str) -> i64 {
-    sqlx::query_scalar(sql)
-        .fetch_one(pool)
-        .await
-        .expect("count query")
+async fn count(pool: &Raw, sql: &'static str) -> i64 {
+    on_raw!(pool, p => sqlx::query_scalar(sql).fetch_one(p).await.expect("count query"))
 }
 
-#[tokio::test]
-async fn migrations_apply_on_a_fresh_file_and_reopening_is_idempotent() {
-    let (dir, store) = fresh().await;
+async fn migrations_apply_on_a_fresh_file_and_reopening_is_idempotent(db: TestDb) {
+    let (dir, store) = db.split();
     store.ping().await.unwrap();
     let scenario = store
         .insert_scenario(&Owner::default(), Some("trap"), &json!({ "obstacles": [] }))
@@ -68,30 +148,48 @@ async fn migrations_apply_on_a_fresh_file_and_reopening_is_idempotent() {
         .unwrap();
     store.close().await;
 
-    let again = Store::open(&db_path(dir.path())).await.unwrap();
+    let again = dir.reopen().await;
     let back = again.get_scenario(&scenario.id).await.unwrap();
     assert_eq!(back, Some(scenario));
-    let pool = raw(&dir).await;
+    let pool = raw(dir).await;
     let applied = count(&pool, "SELECT COUNT(*) FROM _sqlx_migrations WHERE success").await;
-    let files = std::fs::read_dir("migrations").unwrap().count() as i64;
+    let files = std::fs::read_dir(dir.migrations()).unwrap().count() as i64;
     assert_eq!(applied, files, "each migration applied once");
 }
 
-#[tokio::test]
-async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced() {
-    let (dir, store) = fresh().await;
+async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced(db: TestDb) {
+    let (dir, store) = db.split();
     let settings = store.settings().await.unwrap();
     assert_eq!(settings.journal_mode, "wal");
-    assert_eq!(settings.synchronous, "normal");
     assert!(settings.foreign_keys);
-    assert!(!settings.busy_timeout.is_zero());
-    // WAL is a property of the file: a plain connection sees it too.
-    let pool = raw(&dir).await;
-    let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
-        .fetch_one(&pool)
-        .await
-        .unwrap();
-    assert_eq!(mode, "wal");
+    match dir.backend() {
+        Backend::Sqlite => {
+            assert_eq!(settings.synchronous, "normal");
+            assert!(!settings.busy_timeout.is_zero());
+            // WAL is a property of the file: a plain connection sees it too.
+            let pool = raw(dir).await;
+            let Raw::Sqlite(pool) = pool else {
+                unreachable!()
+            };
+            let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
+                .fetch_one(&pool)
+                .await
+                .unwrap();
+            assert_eq!(mode, "wal");
+        }
+        Backend::Postgres => {
+            // What the server has: commits durable at once by default.
+            let pool = raw(dir).await;
+            let Raw::Postgres(pool) = pool else {
+                unreachable!()
+            };
+            let synchronous: String = sqlx::query_scalar("SHOW synchronous_commit")
+                .fetch_one(&pool)
+                .await
+                .unwrap();
+            assert_eq!(settings.synchronous, synchronous);
+        }
+    }
     // The store's connections enforce foreign keys: an event for no job fails.
     let err = store
         .append_event("no-such-job", "note", &json!({}))
@@ -103,9 +201,8 @@ async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced() {
     );
 }
 
-#[tokio::test]
-async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps() {
-    let (_dir, store) = fresh().await;
+async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps(db: TestDb) {
+    let (_dir, store) = db.split();
     let mut inserted = Vec::new();
     for i in 0..23 {
         let name = (i % 2 == 0).then(|| format!("scenario {i}"));
@@ -169,9 +266,8 @@ async fn all_scenarios(store: &Store, limit: u32) -> Vec<culdesac::store::Scenar
     }
 }
 
-#[tokio::test]
-async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added() {
-    let (_dir, store) = fresh().await;
+async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added(db: TestDb) {
+    let (_dir, store) = db.split();
     // 300 rows of one batch share one created_at: a tie of 300 in one
     // millisecond, ordered by their ids alone.
     let batch: Vec<(Option<String>, serde_json::Value)> =
@@ -261,10 +357,9 @@ async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_
     );
 }
 
-#[tokio::test]
-async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones() {
-    let (dir, store) = fresh().await;
-    let pool = raw(&dir).await;
+async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones(db: TestDb) {
+    let (dir, store) = db.split();
+    let pool = raw(dir).await;
     // Old rows: random ids, several in one millisecond, all before today.
     let mut old = Vec::new();
     for (i, at) in [
@@ -279,15 +374,16 @@ async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones() {
     .enumerate()
     {
         let id = uuid::Uuid::new_v4().to_string();
-        sqlx::query(
+        on_raw!(pool, p => sqlx::query(
             "INSERT INTO scenarios (id, name, document, created_at) VALUES ($1, NULL, $2, $3)",
         )
         .bind(&id)
         .bind(json!({ "old": i }).to_string())
         .bind(at)
-        .execute(&pool)
+        .execute(p)
         .await
-        .unwrap();
+        .unwrap()
+        .rows_affected());
         old.push((at.to_owned(), id));
     }
     let mut new = Vec::new();
@@ -313,9 +409,8 @@ async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones() {
     );
 }
 
-#[tokio::test]
-async fn a_foreign_cursor_is_rejected_and_page_sizes_are_clamped() {
-    let (_dir, store) = fresh().await;
+async fn a_foreign_cursor_is_rejected_and_page_sizes_are_clamped(db: TestDb) {
+    let (_dir, store) = db.split();
     for i in 0..3 {
         store
             .insert_scenario(&Owner::default(), None, &json!({ "i": i }))
@@ -340,9 +435,8 @@ async fn a_foreign_cursor_is_rejected_and_page_sizes_are_clamped() {
     assert_eq!((huge.items.len(), huge.next_cursor), (3, None));
 }
 
-#[tokio::test]
-async fn controllers_round_trip_and_page_newest_first() {
-    let (_dir, store) = fresh().await;
+async fn controllers_round_trip_and_page_newest_first(db: TestDb) {
+    let (_dir, store) = db.split();
     let mut inserted = Vec::new();
     for i in 0..7 {
         let controller = NewController {
@@ -377,9 +471,8 @@ async fn controllers_round_trip_and_page_newest_first() {
     assert_eq!([first.items, second.items].concat(), expected);
 }
 
-#[tokio::test]
-async fn jobs_are_listed_newest_first_and_filtered_by_kind() {
-    let (_dir, store) = fresh().await;
+async fn jobs_are_listed_newest_first_and_filtered_by_kind(db: TestDb) {
+    let (_dir, store) = db.split();
     let mut episodes = Vec::new();
     for i in 0..9 {
         episodes.push(
@@ -427,9 +520,8 @@ async fn jobs_are_listed_newest_first_and_filtered_by_kind() {
     assert_eq!(store.get_job("missing").await.unwrap(), None);
 }
 
-#[tokio::test]
-async fn an_idempotency_key_returns_the_first_job_and_rejects_a_different_request() {
-    let (_dir, store) = fresh().await;
+async fn an_idempotency_key_returns_the_first_job_and_rejects_a_different_request(db: TestDb) {
+    let (_dir, store) = db.split();
     let opts = EnqueueOptions {
         idempotency_key: Some("client-42".into()),
         ..Default::default()
@@ -457,9 +549,8 @@ async fn an_idempotency_key_returns_the_first_job_and_rejects_a_different_reques
     assert_eq!(jobs.items.len(), 1);
 }
 
-#[tokio::test]
-async fn active_jobs_are_counted_by_kind() {
-    let (_dir, store) = fresh().await;
+async fn active_jobs_are_counted_by_kind(db: TestDb) {
+    let (_dir, store) = db.split();
     for i in 0..3 {
         enqueue(&store, JobKind::Episode, i).await;
     }
@@ -477,9 +568,8 @@ async fn active_jobs_are_counted_by_kind() {
     assert_eq!(store.count_active(JobKind::Comparison).await.unwrap(), 0);
 }
 
-#[tokio::test]
-async fn claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds() {
-    let (_dir, store) = fresh().await;
+async fn claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds(db: TestDb) {
+    let (_dir, store) = db.split();
     let low = enqueue(&store, JobKind::Episode, 0).await;
     let tuning = enqueue(&store, JobKind::Tuning, 1).await;
     let high = store
@@ -523,16 +613,15 @@ async fn claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kind
     assert_eq!(last.record.worker.as_deref(), Some("w"));
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn claims_are_exclusive_under_concurrency() {
-    let (dir, store) = fresh().await;
+async fn claims_are_exclusive_under_concurrency(db: TestDb) {
+    let (dir, store) = db.split();
     for i in 0..50 {
         enqueue(&store, JobKind::Episode, i).await;
     }
     let mut claimers = Vec::new();
     for w in 0..8 {
         // Each claimer has its own pool of connections on the same file.
-        let own = Store::open(&db_path(dir.path())).await.unwrap();
+        let own = dir.reopen().await;
         claimers.push(tokio::spawn(async move {
             let worker = format!("worker-{w}");
             let mut mine = Vec::new();
@@ -557,13 +646,12 @@ async fn claims_are_exclusive_under_concurrency() {
         (50, 50),
         "every job claimed exactly once"
     );
-    let pool = raw(&dir).await;
+    let pool = raw(dir).await;
     assert_eq!(count(&pool, "SELECT COUNT(*) FROM jobs WHERE status = 'completed' AND attempts = 1 AND lease_token IS NULL").await, 50);
 }
 
-#[tokio::test]
-async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write() {
-    let (_dir, store) = fresh().await;
+async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write(db: TestDb) {
+    let (_dir, store) = db.split();
     let id = enqueue(&store, JobKind::Episode, 0).await;
     let stale = store
         .claim(&[JobKind::Episode], "dead", SHORT)
@@ -639,9 +727,8 @@ async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write() 
     assert!(job.finished_at.is_some());
 }
 
-#[tokio::test]
-async fn heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request() {
-    let (_dir, store) = fresh().await;
+async fn heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request(db: TestDb) {
+    let (_dir, store) = db.split();
     let id = enqueue(&store, JobKind::Tuning, 0).await;
     let job = store
         .claim(&[JobKind::Tuning], "w", SHORT)
@@ -693,9 +780,10 @@ async fn heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request(
     );
 }
 
-#[tokio::test]
-async fn a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges() {
-    let (dir, store) = fresh().await;
+async fn a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges(
+    db: TestDb,
+) {
+    let (dir, store) = db.split();
     let queued = enqueue(&store, JobKind::Tuning, 0).await;
     assert_eq!(
         store.request_cancel(&queued).await.unwrap(),
@@ -741,7 +829,7 @@ async fn a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_ack
     let row = store.get_job(&running).await.unwrap().unwrap();
     assert_eq!(row.status, JobStatus::Cancelled);
     assert_eq!(row.progress, Some(json!({ "generation": 1 })));
-    let pool = raw(&dir).await;
+    let pool = raw(dir).await;
     assert_eq!(
         count(&pool, "SELECT COUNT(*) FROM job_checkpoints").await,
         1,
@@ -778,9 +866,8 @@ async fn a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_ack
     assert_eq!(store.request_cancel("missing").await.unwrap(), None);
 }
 
-#[tokio::test]
-async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts() {
-    let (_dir, store) = fresh().await;
+async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts(db: TestDb) {
+    let (_dir, store) = db.split();
     let opts = EnqueueOptions {
         max_attempts: 2,
         ..Default::default()
@@ -815,9 +902,8 @@ async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts() {
     );
 }
 
-#[tokio::test]
-async fn a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled() {
-    let (_dir, store) = fresh().await;
+async fn a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled(db: TestDb) {
+    let (_dir, store) = db.split();
     let id = enqueue(&store, JobKind::Tuning, 0).await;
     store
         .claim(&[JobKind::Tuning], "dead", SHORT)
@@ -833,9 +919,10 @@ async fn a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled() {
     );
 }
 
-#[tokio::test]
-async fn generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash() {
-    let (_dir, store) = fresh().await;
+async fn generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash(
+    db: TestDb,
+) {
+    let (_dir, store) = db.split();
     let id = enqueue(&store, JobKind::Tuning, 0).await;
     let job = store
         .claim(&[JobKind::Tuning], "w", SHORT)
@@ -884,9 +971,8 @@ async fn generations_store_event_checkpoint_and_progress_together_and_resume_aft
     assert_eq!(store.list_events("missing", None).await.unwrap(), vec![]);
 }
 
-#[tokio::test]
-async fn completing_a_tuning_job_creates_its_controller_and_links_it() {
-    let (dir, store) = fresh().await;
+async fn completing_a_tuning_job_creates_its_controller_and_links_it(db: TestDb) {
+    let (dir, store) = db.split();
     let id = enqueue(&store, JobKind::Tuning, 0).await;
     let job = store
         .claim(&[JobKind::Tuning], "w", LONG)
@@ -926,13 +1012,12 @@ async fn completing_a_tuning_job_creates_its_controller_and_links_it() {
             .unwrap(),
         None
     );
-    let pool = raw(&dir).await;
+    let pool = raw(dir).await;
     assert_eq!(count(&pool, "SELECT COUNT(*) FROM controllers").await, 1);
 }
 
-#[tokio::test]
-async fn trajectory_chunks_round_trip_in_order_while_the_episode_runs() {
-    let (_dir, store) = fresh().await;
+async fn trajectory_chunks_round_trip_in_order_while_the_episode_runs(db: TestDb) {
+    let (_dir, store) = db.split();
     let id = enqueue(&store, JobKind::Episode, 0).await;
     let job = store
         .claim(&[JobKind::Episode], "w", LONG)
@@ -993,9 +1078,8 @@ async fn trajectory_chunks_round_trip_in_order_while_the_episode_runs() {
     );
 }
 
-#[tokio::test]
-async fn a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks() {
-    let (dir, store) = fresh().await;
+async fn a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks(db: TestDb) {
+    let (dir, store) = db.split();
     let id = enqueue(&store, JobKind::Episode, 0).await;
     let first = store
         .claim(&[JobKind::Episode], "dead", SHORT)
@@ -1038,7 +1122,7 @@ async fn a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunk
             .sample_count,
         2
     );
-    let pool = raw(&dir).await;
+    let pool = raw(dir).await;
     assert_eq!(
         count(
             &pool,
@@ -1049,9 +1133,8 @@ async fn a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunk
     );
 }
 
-#[tokio::test]
-async fn a_transaction_dropped_without_commit_leaves_no_half_row() {
-    let (dir, store) = fresh().await;
+async fn a_transaction_dropped_without_commit_leaves_no_half_row(db: TestDb) {
+    let (dir, store) = db.split();
     let id = enqueue(&store, JobKind::Episode, 0).await;
     let job = store
         .claim(&[JobKind::Episode], "w", LONG)
@@ -1060,16 +1143,17 @@ async fn a_transaction_dropped_without_commit_leaves_no_half_row() {
         .unwrap();
     // What a process killed between the chunk and the summary would leave:
     // the transaction is never committed.
-    let pool = raw(&dir).await;
-    {
-        let mut tx = pool.begin_with("BEGIN IMMEDIATE").await.unwrap();
-        sqlx::query("INSERT INTO trajectory_chunks (job_id, attempt, seq, sample_count, bytes) VALUES ($1, 1, 0, 5, x'00')")
+    let pool = raw(dir).await;
+    on_raw!(pool, p => {
+        let mut tx = p.begin().await.unwrap();
+        sqlx::query("INSERT INTO trajectory_chunks (job_id, attempt, seq, sample_count, bytes) VALUES ($1, 1, 0, 5, $2)")
             .bind(&id)
+            .bind(&b"\0"[..])
             .execute(&mut *tx)
             .await
             .unwrap();
         drop(tx);
-    }
+    });
     assert_eq!(store.trajectory_chunks(&id, 0, 10).await.unwrap(), vec![]);
     assert_eq!(store.trajectory_summary(&id).await.unwrap(), None);
     // The store carries on from where the committed state is.
@@ -1083,10 +1167,10 @@ async fn a_transaction_dropped_without_commit_leaves_no_half_row() {
         count(&pool, "SELECT COUNT(*) FROM trajectory_chunks").await,
         1
     );
-    let summary: (i64, i64) = sqlx::query_as("SELECT chunk_count, sample_count FROM trajectories")
-        .fetch_one(&pool)
+    let summary: (i64, i64) = on_raw!(pool, p => sqlx::query_as("SELECT chunk_count, sample_count FROM trajectories")
+        .fetch_one(p)
         .await
-        .unwrap();
+        .unwrap());
     assert_eq!(summary, (1, 1));
 }
 
@@ -1161,7 +1245,7 @@ async fn finished_job(
 
 /// Rows of `table` that belong to `id` (the API cannot see rows of a
 /// deleted job, which is the point).
-async fn rows_of(pool: &SqlitePool, table: &str, id: &str) -> i64 {
+async fn rows_of(pool: &Raw, table: &str, id: &str) -> i64 {
     let sql = match table {
         "trajectory_chunks" => "SELECT COUNT(*) FROM trajectory_chunks WHERE job_id = $1",
         "trajectories" => "SELECT COUNT(*) FROM trajectories WHERE job_id = $1",
@@ -1169,11 +1253,11 @@ async fn rows_of(pool: &SqlitePool, table: &str, id: &str) -> i64 {
         "job_checkpoints" => "SELECT COUNT(*) FROM job_checkpoints WHERE job_id = $1",
         other => panic!("no job table {other}"),
     };
-    sqlx::query_scalar(sql)
+    on_raw!(pool, p => sqlx::query_scalar(sql)
         .bind(id)
-        .fetch_one(pool)
+        .fetch_one(p)
         .await
-        .expect("count query")
+        .expect("count query"))
 }
 
 /// Waits until the millisecond clock has moved on, so the next timestamp
@@ -1182,10 +1266,11 @@ async fn next_millisecond() {
     tokio::time::sleep(Duration::from_millis(3)).await;
 }
 
-#[tokio::test]
-async fn retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows() {
-    let (dir, store) = fresh().await;
-    let pool = raw(&dir).await;
+async fn retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows(
+    db: TestDb,
+) {
+    let (dir, store) = db.split();
+    let pool = raw(dir).await;
     let scenario = store
         .insert_scenario(&Owner::default(), Some("kept"), &json!({ "obstacles": [] }))
         .await
@@ -1231,12 +1316,13 @@ async fn retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_al
         .unwrap();
     let queued = enqueue(&store, JobKind::Episode, 3).await;
     // Even with a finish time (which they never have) they are not finished.
-    sqlx::query("UPDATE jobs SET finished_at = '2000-01-01T00:00:00.000Z' WHERE id IN ($1, $2)")
+    on_raw!(pool, p => sqlx::query("UPDATE jobs SET finished_at = '2000-01-01T00:00:00.000Z' WHERE id IN ($1, $2)")
         .bind(&running)
         .bind(&queued)
-        .execute(&pool)
+        .execute(p)
         .await
-        .unwrap();
+        .unwrap()
+        .rows_affected());
 
     next_millisecond().await;
     let cutoff = culdesac::store::timestamp_before(Duration::ZERO);
@@ -1341,10 +1427,9 @@ async fn retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_al
     );
 }
 
-#[tokio::test]
-async fn a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job() {
-    let (dir, store) = fresh().await;
-    let pool = raw(&dir).await;
+async fn a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job(db: TestDb) {
+    let (dir, store) = db.split();
+    let pool = raw(dir).await;
     // Three jobs of just over half the budget each: one per batch.
     let chunk = 1024 * 1024;
     let chunks = culdesac::store::MAX_DELETE_BYTES / chunk as i64 / 2 + 1;
@@ -1389,10 +1474,9 @@ fn retention_cutoffs_are_stored_timestamps() {
 /// Admission with a per-owner quota cannot overshoot: 12 concurrent
 /// submissions by one owner against a quota of 3 admit exactly 3, another
 /// owner is not affected, and the refusals store nothing.
-#[tokio::test]
-async fn concurrent_admissions_never_exceed_an_owners_quota() {
+async fn concurrent_admissions_never_exceed_an_owners_quota(db: TestDb) {
     use culdesac::store::{Admission, Admitted, Quota, QuotaScope, Quotas};
-    let (_dir, store) = fresh().await;
+    let (_dir, store) = db.split();
     let quotas = Quotas {
         active_jobs: Some(3),
         ..Quotas::default()
@@ -1498,4 +1582,425 @@ async fn concurrent_admissions_never_exceed_an_owners_quota() {
             .active_jobs,
         3
     );
+}
+
+/// Every test above on a SQLite file.
+mod sqlite {
+    use super::TestDb;
+
+    #[tokio::test]
+    async fn migrations_apply_on_a_fresh_file_and_reopening_is_idempotent() {
+        super::migrations_apply_on_a_fresh_file_and_reopening_is_idempotent(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced() {
+        super::the_database_runs_in_wal_mode_with_foreign_keys_enforced(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps() {
+        super::scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added() {
+        super::rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones() {
+        super::rows_with_uuid_v4_ids_from_before_page_with_the_new_ones(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn a_foreign_cursor_is_rejected_and_page_sizes_are_clamped() {
+        super::a_foreign_cursor_is_rejected_and_page_sizes_are_clamped(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn controllers_round_trip_and_page_newest_first() {
+        super::controllers_round_trip_and_page_newest_first(TestDb::sqlite().await).await;
+    }
+
+    #[tokio::test]
+    async fn jobs_are_listed_newest_first_and_filtered_by_kind() {
+        super::jobs_are_listed_newest_first_and_filtered_by_kind(TestDb::sqlite().await).await;
+    }
+
+    #[tokio::test]
+    async fn an_idempotency_key_returns_the_first_job_and_rejects_a_different_request() {
+        super::an_idempotency_key_returns_the_first_job_and_rejects_a_different_request(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn active_jobs_are_counted_by_kind() {
+        super::active_jobs_are_counted_by_kind(TestDb::sqlite().await).await;
+    }
+
+    #[tokio::test]
+    async fn claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds() {
+        super::claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+    async fn claims_are_exclusive_under_concurrency() {
+        super::claims_are_exclusive_under_concurrency(TestDb::sqlite().await).await;
+    }
+
+    #[tokio::test]
+    async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write() {
+        super::an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request() {
+        super::heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges() {
+        super::a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts() {
+        super::a_job_whose_lease_keeps_expiring_fails_after_max_attempts(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled() {
+        super::a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash() {
+        super::generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn completing_a_tuning_job_creates_its_controller_and_links_it() {
+        super::completing_a_tuning_job_creates_its_controller_and_links_it(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn trajectory_chunks_round_trip_in_order_while_the_episode_runs() {
+        super::trajectory_chunks_round_trip_in_order_while_the_episode_runs(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks() {
+        super::a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn a_transaction_dropped_without_commit_leaves_no_half_row() {
+        super::a_transaction_dropped_without_commit_leaves_no_half_row(TestDb::sqlite().await)
+            .await;
+    }
+
+    #[tokio::test]
+    async fn retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows() {
+        super::retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job() {
+        super::a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job(
+            TestDb::sqlite().await,
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn concurrent_admissions_never_exceed_an_owners_quota() {
+        super::concurrent_admissions_never_exceed_an_owners_quota(TestDb::sqlite().await).await;
+    }
+}
+
+/// Every test above on a fresh PostgreSQL database.
+mod postgres {
+    use super::TestDb;
+
+    #[tokio::test]
+    async fn migrations_apply_on_a_fresh_file_and_reopening_is_idempotent() {
+        if let Some(db) =
+            TestDb::postgres("migrations_apply_on_a_fresh_file_and_reopening_is_idempotent").await
+        {
+            super::migrations_apply_on_a_fresh_file_and_reopening_is_idempotent(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced() {
+        if let Some(db) =
+            TestDb::postgres("the_database_runs_in_wal_mode_with_foreign_keys_enforced").await
+        {
+            super::the_database_runs_in_wal_mode_with_foreign_keys_enforced(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps() {
+        if let Some(db) = TestDb::postgres(
+            "scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps",
+        )
+        .await
+        {
+            super::scenarios_round_trip_and_page_newest_first_without_duplicates_or_gaps(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added() {
+        if let Some(db) = TestDb::postgres(
+            "rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added",
+        )
+        .await
+        {
+            super::rows_of_one_millisecond_page_without_duplicates_or_gaps_while_rows_are_added(db)
+                .await;
+        }
+    }
+
+    #[tokio::test]
+    async fn rows_with_uuid_v4_ids_from_before_page_with_the_new_ones() {
+        if let Some(db) =
+            TestDb::postgres("rows_with_uuid_v4_ids_from_before_page_with_the_new_ones").await
+        {
+            super::rows_with_uuid_v4_ids_from_before_page_with_the_new_ones(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_foreign_cursor_is_rejected_and_page_sizes_are_clamped() {
+        if let Some(db) =
+            TestDb::postgres("a_foreign_cursor_is_rejected_and_page_sizes_are_clamped").await
+        {
+            super::a_foreign_cursor_is_rejected_and_page_sizes_are_clamped(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn controllers_round_trip_and_page_newest_first() {
+        if let Some(db) = TestDb::postgres("controllers_round_trip_and_page_newest_first").await {
+            super::controllers_round_trip_and_page_newest_first(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn jobs_are_listed_newest_first_and_filtered_by_kind() {
+        if let Some(db) =
+            TestDb::postgres("jobs_are_listed_newest_first_and_filtered_by_kind").await
+        {
+            super::jobs_are_listed_newest_first_and_filtered_by_kind(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn an_idempotency_key_returns_the_first_job_and_rejects_a_different_request() {
+        if let Some(db) = TestDb::postgres(
+            "an_idempotency_key_returns_the_first_job_and_rejects_a_different_request",
+        )
+        .await
+        {
+            super::an_idempotency_key_returns_the_first_job_and_rejects_a_different_request(db)
+                .await;
+        }
+    }
+
+    #[tokio::test]
+    async fn active_jobs_are_counted_by_kind() {
+        if let Some(db) = TestDb::postgres("active_jobs_are_counted_by_kind").await {
+            super::active_jobs_are_counted_by_kind(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds() {
+        if let Some(db) = TestDb::postgres(
+            "claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds",
+        )
+        .await
+        {
+            super::claims_take_the_highest_priority_then_the_oldest_job_of_the_wanted_kinds(db)
+                .await;
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+    async fn claims_are_exclusive_under_concurrency() {
+        if let Some(db) = TestDb::postgres("claims_are_exclusive_under_concurrency").await {
+            super::claims_are_exclusive_under_concurrency(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write() {
+        if let Some(db) =
+            TestDb::postgres("an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write")
+                .await
+        {
+            super::an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request() {
+        if let Some(db) = TestDb::postgres(
+            "heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request",
+        )
+        .await
+        {
+            super::heartbeats_extend_the_lease_store_progress_and_report_a_cancel_request(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges() {
+        if let Some(db) = TestDb::postgres(
+            "a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges",
+        )
+        .await
+        {
+            super::a_queued_job_is_cancelled_at_once_and_a_running_one_when_its_worker_acknowledges(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_job_whose_lease_keeps_expiring_fails_after_max_attempts() {
+        if let Some(db) =
+            TestDb::postgres("a_job_whose_lease_keeps_expiring_fails_after_max_attempts").await
+        {
+            super::a_job_whose_lease_keeps_expiring_fails_after_max_attempts(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled() {
+        if let Some(db) =
+            TestDb::postgres("a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled").await
+        {
+            super::a_dead_worker_with_a_pending_cancel_leaves_its_job_cancelled(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash() {
+        if let Some(db) = TestDb::postgres(
+            "generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash",
+        )
+        .await
+        {
+            super::generations_store_event_checkpoint_and_progress_together_and_resume_after_a_crash(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn completing_a_tuning_job_creates_its_controller_and_links_it() {
+        if let Some(db) =
+            TestDb::postgres("completing_a_tuning_job_creates_its_controller_and_links_it").await
+        {
+            super::completing_a_tuning_job_creates_its_controller_and_links_it(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn trajectory_chunks_round_trip_in_order_while_the_episode_runs() {
+        if let Some(db) =
+            TestDb::postgres("trajectory_chunks_round_trip_in_order_while_the_episode_runs").await
+        {
+            super::trajectory_chunks_round_trip_in_order_while_the_episode_runs(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks() {
+        if let Some(db) = TestDb::postgres(
+            "a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks",
+        )
+        .await
+        {
+            super::a_new_attempt_starts_an_empty_trajectory_without_the_old_attempts_chunks(db)
+                .await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_transaction_dropped_without_commit_leaves_no_half_row() {
+        if let Some(db) =
+            TestDb::postgres("a_transaction_dropped_without_commit_leaves_no_half_row").await
+        {
+            super::a_transaction_dropped_without_commit_leaves_no_half_row(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows() {
+        if let Some(db) = TestDb::postgres(
+            "retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows",
+        )
+        .await
+        {
+            super::retention_deletes_only_terminal_jobs_finished_before_the_cutoff_with_all_their_rows(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job() {
+        if let Some(db) = TestDb::postgres(
+            "a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job",
+        )
+        .await
+        {
+            super::a_retention_batch_stops_at_its_byte_budget_but_always_deletes_one_job(db).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn concurrent_admissions_never_exceed_an_owners_quota() {
+        if let Some(db) =
+            TestDb::postgres("concurrent_admissions_never_exceed_an_owners_quota").await
+        {
+            super::concurrent_admissions_never_exceed_an_owners_quota(db).await;
+        }
+    }
 }

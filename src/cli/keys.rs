@@ -4,12 +4,11 @@
 //! `create` prints the token once, alone on stdout, so a script can capture
 //! it (`TOKEN=$(culdesac keys create …)`); only its hash is stored.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
-use culdesac::store::{Scope, Store};
+use culdesac::store::{Database, Scope, Store};
 
 #[derive(Debug, Args)]
 pub struct KeysArgs {
@@ -21,9 +20,10 @@ pub struct KeysArgs {
 enum KeysCommand {
     /// Create a key and print its token (once: only its hash is stored).
     Create {
-        /// The SQLite database file of the service (created if missing).
+        /// The service's database: a SQLite file (created if missing) or a
+        /// `postgres://` URL.
         #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
-        database: PathBuf,
+        database: Database,
         /// The principal it authenticates, 1–64 of `A–Z a–z 0–9 . _ -`. Keys
         /// with the same name share their resources and quotas.
         #[arg(long)]
@@ -35,15 +35,15 @@ enum KeysCommand {
     },
     /// List keys (never their tokens): id, name, scope, prefix, created, revoked.
     List {
-        /// The SQLite database file of the service.
+        /// The service's database: a SQLite file or a `postgres://` URL.
         #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
-        database: PathBuf,
+        database: Database,
     },
     /// Revoke a key, by id or by its prefix (`cds_` and 8 characters).
     Revoke {
-        /// The SQLite database file of the service.
+        /// The service's database: a SQLite file or a `postgres://` URL.
         #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
-        database: PathBuf,
+        database: Database,
         /// The key's id or prefix, as `keys list` shows them.
         key: String,
     },
@@ -66,10 +66,10 @@ impl From<ScopeArg> for Scope {
     }
 }
 
-async fn open(database: &std::path::Path) -> Result<Store> {
-    Store::open(database)
+async fn open(database: &Database) -> Result<Store> {
+    Store::connect(database)
         .await
-        .with_context(|| format!("cannot open the database {}", database.display()))
+        .with_context(|| format!("cannot open the database {database}"))
 }
 
 pub fn keys(args: KeysArgs) -> Result<ExitCode> {

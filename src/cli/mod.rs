@@ -9,6 +9,7 @@ mod openapi;
 mod run;
 mod serve;
 mod tune;
+mod worker;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -36,6 +37,8 @@ enum Command {
     },
     /// Serve the HTTP API (see /docs and /openapi.json once running).
     Serve(serve::ServeArgs),
+    /// Run job workers only, no HTTP API, on a database shared with `serve` processes.
+    Worker(worker::WorkerArgs),
     /// Print the OpenAPI document the server serves at /openapi.json.
     Openapi,
     /// Exit 0 if a running server answers 200 on its readiness URL.
@@ -58,6 +61,7 @@ pub fn main() -> ExitCode {
             Ok(ExitCode::SUCCESS)
         }),
         Command::Serve(args) => serve::serve(args),
+        Command::Worker(args) => worker::worker(args),
         Command::Openapi => openapi::openapi(),
         Command::Healthcheck(args) => healthcheck::healthcheck(args),
         Command::Import(args) => import::import(args),

@@ -5,7 +5,6 @@
 //! `CULDESAC_LOG_FORMAT=json` for JSON lines).
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -13,7 +12,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use culdesac::app::Service;
 use culdesac::config::{HttpConfig, Limits, QuotaLimits, RateLimits, ServiceConfig};
-use culdesac::store::Quotas;
+use culdesac::store::{Database, Quotas};
 use tracing_subscriber::EnvFilter;
 
 #[derive(Debug, Args)]
@@ -21,9 +20,18 @@ pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free port).
     #[arg(long, env = "CULDESAC_LISTEN", default_value = "127.0.0.1:8080")]
     listen: SocketAddr,
-    /// SQLite database file, created and migrated on first start.
+    /// The database: a SQLite file (created and migrated on first start), or
+    /// a `postgres://` (`postgresql://`) URL of an existing PostgreSQL
+    /// database (migrated on first start), shared by any number of `serve`
+    /// and `worker` processes.
     #[arg(long, env = "CULDESAC_DATABASE", default_value = "./culdesac.db")]
-    database: PathBuf,
+    database: Database,
+    /// Worker loops in this process: 0 serves the API only (no job is run
+    /// here; `culdesac worker` processes on the same database run them);
+    /// any other N is the same as --episode-workers N. Default: the per-kind
+    /// counts below.
+    #[arg(long, env = "CULDESAC_WORKERS")]
+    workers: Option<usize>,
     /// Episodes simulated at once (default: one per CPU).
     #[arg(long, env = "CULDESAC_EPISODE_WORKERS")]
     episode_workers: Option<usize>,
@@ -164,7 +172,7 @@ fn rate(per_second: f64) -> Option<f64> {
     (per_second.is_finite() && per_second > 0.0).then_some(per_second)
 }
 
-fn init_tracing() {
+pub(crate) fn init_tracing() {
     let filter = EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| EnvFilter::new("info,sqlx=warn,tower_http=info"));
     let builder = tracing_subscriber::fmt()
@@ -178,7 +186,7 @@ fn init_tracing() {
     };
 }
 
-async fn terminated() {
+pub(crate) async fn terminated() {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{SignalKind, signal};
@@ -203,17 +211,26 @@ async fn terminated() {
 pub fn serve(args: ServeArgs) -> Result<ExitCode> {
     init_tracing();
     let defaults = Limits::default();
+    let api_only = args.workers == Some(0);
+    let episode_workers = args
+        .workers
+        .or(args.episode_workers)
+        .unwrap_or(defaults.episode_workers);
     let config = ServiceConfig {
         listen: args.listen,
         database: args.database,
         metrics_listen: args.metrics_listen,
         limits: Limits {
-            episode_workers: args.episode_workers.unwrap_or(defaults.episode_workers),
-            tuning_workers: args.tuning_workers,
+            episode_workers,
+            tuning_workers: if api_only { 0 } else { args.tuning_workers },
             tuning_threads: args.tuning_threads.unwrap_or(defaults.tuning_threads),
             episode_queue: args.episode_queue,
             tuning_queue: args.tuning_queue,
-            comparison_workers: args.comparison_workers.max(1),
+            comparison_workers: if api_only {
+                0
+            } else {
+                args.comparison_workers.max(1)
+            },
             comparison_queue: args.comparison_queue,
             lease: Duration::from_millis(args.lease_ms.max(100)),
             body_read_timeout: Duration::from_millis(args.body_read_timeout_ms),

@@ -2,7 +2,9 @@
 //! cannot overshoot, and handing a job back on a graceful shutdown.
 //!
 //! * [`Store::admit`] checks the queue's capacity and the caller's quotas and
-//!   inserts in one `BEGIN IMMEDIATE` transaction, so concurrent requests can
+//!   inserts in one transaction (`BEGIN IMMEDIATE` on SQLite; on PostgreSQL
+//!   one that first takes the advisory lock serialising admissions, see the
+//!   [store docs](super)), so concurrent requests can
 //!   never push the queue or a quota past its documented limit (a count
 //!   followed by a separate insert could), and a refused request writes
 //!   nothing.
@@ -29,11 +31,11 @@
 //!   stored-samples cap bounds.
 
 use serde_json::Value;
-use sqlx::SqliteConnection;
 
 use super::jobs::{self, JobKind, JobRecord};
 use super::lease::LeaseToken;
-use super::{Owner, Sees, Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, Owner, Sees, Store, StoreError, clock};
 
 /// One set of quotas; `None` is unlimited.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -133,100 +135,140 @@ pub struct Usage {
 
 const DAY: time::Duration = time::Duration::DAY;
 
-async fn active_jobs(conn: &mut SqliteConnection, sees: Sees<'_>) -> Result<u64, StoreError> {
-    let n: i64 = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM jobs WHERE ($1 = 1 OR owner IS $2)
-         AND status IN ('queued', 'running')",
-    )
-    .bind(sees.all())
-    .bind(sees.owner())
-    .fetch_one(conn)
-    .await?;
-    Ok(u64::try_from(n).unwrap_or(0))
+// The usage queries are macros, not functions, so that one text serves a
+// connection of either backend (see `with_pool!`): `$conn` is `&mut *tx` or a
+// pooled connection.
+
+/// Queued plus running jobs `$sees` includes.
+macro_rules! active_jobs {
+    ($conn:expr, $pool:expr, $sees:expr) => {{
+        let sees: Sees<'_> = $sees;
+        let n: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE ($1 OR owner IS NOT DISTINCT FROM $2)
+             AND status IN ('queued', 'running')",
+        )
+        .bind(sees.all())
+        .bind(sees.owner())
+        .fetch_one($conn)
+        .await?;
+        u64::try_from(n).unwrap_or(0)
+    }};
 }
 
-/// Steps over the 24 hours before `now`, and the oldest counted episode's
-/// submission time.
-async fn steps_today(
-    conn: &mut SqliteConnection,
-    sees: Sees<'_>,
-    now: time::OffsetDateTime,
-) -> Result<(u64, Option<String>), StoreError> {
-    let (steps, oldest): (i64, Option<String>) = sqlx::query_as(
-        "SELECT COALESCE(SUM(CASE
-                    WHEN j.status IN ('queued', 'running') THEN json_extract(j.payload, '$.max_steps')
-                    WHEN j.status = 'completed' THEN COALESCE(json_extract(j.result, '$.metrics.steps'), 0)
-                    ELSE COALESCE(t.sample_count, 0)
-                         * COALESCE(json_extract(j.payload, '$.stored_every'), 1) END), 0),
+/// The steps-per-day query around a backend's JSON field access: an
+/// episode's `max_steps`, its result's `metrics.steps`, its `stored_every`.
+macro_rules! steps_sql {
+    ($max_steps:literal, $steps:literal, $stored_every:literal) => {
+        concat!(
+            "SELECT CAST(COALESCE(SUM(CASE
+                    WHEN j.status IN ('queued', 'running') THEN ",
+            $max_steps,
+            "
+                    WHEN j.status = 'completed' THEN COALESCE(",
+            $steps,
+            ", 0)
+                    ELSE COALESCE(t.sample_count, 0) * COALESCE(",
+            $stored_every,
+            ", 1) END), 0) AS BIGINT),
                 MIN(j.created_at)
-         FROM jobs j LEFT JOIN trajectories t ON t.job_id = j.id
-         WHERE j.kind = 'episode' AND ($1 = 1 OR j.owner IS $2) AND j.created_at > $3",
-    )
-    .bind(sees.all())
-    .bind(sees.owner())
-    .bind(clock::format(now - DAY))
-    .fetch_one(conn)
-    .await?;
-    Ok((u64::try_from(steps).unwrap_or(0), oldest))
-}
-
-async fn stored_bytes(conn: &mut SqliteConnection, sees: Sees<'_>) -> Result<u64, StoreError> {
-    let n: i64 = sqlx::query_scalar(
-        "SELECT (SELECT COALESCE(SUM(t.byte_count), 0) FROM trajectories t
-                 JOIN jobs j ON j.id = t.job_id WHERE ($1 = 1 OR j.owner IS $2))
-              + (SELECT COALESCE(SUM(length(document)), 0) FROM scenarios
-                 WHERE ($1 = 1 OR owner IS $2))",
-    )
-    .bind(sees.all())
-    .bind(sees.owner())
-    .fetch_one(conn)
-    .await?;
-    Ok(u64::try_from(n).unwrap_or(0))
-}
-
-async fn check_quotas(
-    conn: &mut SqliteConnection,
-    scope: QuotaScope,
-    quotas: &Quotas,
-    sees: Sees<'_>,
-    steps: u64,
-    now: time::OffsetDateTime,
-) -> Result<Option<QuotaRefusal>, StoreError> {
-    let refuse = |quota, limit, used, retry_after_s| {
-        Some(QuotaRefusal {
-            quota,
-            scope,
-            limit,
-            used,
-            retry_after_s,
-        })
+             FROM jobs j LEFT JOIN trajectories t ON t.job_id = j.id
+             WHERE j.kind = 'episode' AND ($1 OR j.owner IS NOT DISTINCT FROM $2)
+               AND j.created_at > $3"
+        )
     };
-    if let Some(limit) = quotas.active_jobs {
-        let used = active_jobs(conn, sees).await?;
-        if used >= limit {
-            // A job finishing frees a slot; no time is known, so the queue's
-            // usual hint.
-            return Ok(refuse(Quota::ActiveJobs, limit, used, Some(2)));
+}
+
+/// Steps over the 24 hours before `$now`, and the oldest counted episode's
+/// submission time.
+macro_rules! steps_today {
+    ($conn:expr, $pool:expr, $sees:expr, $now:expr) => {{
+        let sees: Sees<'_> = $sees;
+        let now: time::OffsetDateTime = $now;
+        let (steps, oldest): (i64, Option<String>) = sqlx::query_as($pool.pick(
+            steps_sql!(
+                "json_extract(j.payload, '$.max_steps')",
+                "json_extract(j.result, '$.metrics.steps')",
+                "json_extract(j.payload, '$.stored_every')"
+            ),
+            steps_sql!(
+                "(j.payload::jsonb->>'max_steps')::bigint",
+                "(j.result::jsonb->'metrics'->>'steps')::bigint",
+                "(j.payload::jsonb->>'stored_every')::bigint"
+            ),
+        ))
+        .bind(sees.all())
+        .bind(sees.owner())
+        .bind(clock::format(now - DAY))
+        .fetch_one($conn)
+        .await?;
+        (u64::try_from(steps).unwrap_or(0), oldest)
+    }};
+}
+
+/// Bytes of trajectories and scenario documents `$sees` includes.
+macro_rules! stored_bytes {
+    ($conn:expr, $pool:expr, $sees:expr) => {{
+        let sees: Sees<'_> = $sees;
+        let n: i64 = sqlx::query_scalar(
+            "SELECT CAST((SELECT COALESCE(SUM(t.byte_count), 0) FROM trajectories t
+                     JOIN jobs j ON j.id = t.job_id
+                     WHERE ($1 OR j.owner IS NOT DISTINCT FROM $2))
+                  + (SELECT COALESCE(SUM(length(document)), 0) FROM scenarios
+                     WHERE ($1 OR owner IS NOT DISTINCT FROM $2)) AS BIGINT)",
+        )
+        .bind(sees.all())
+        .bind(sees.owner())
+        .fetch_one($conn)
+        .await?;
+        u64::try_from(n).unwrap_or(0)
+    }};
+}
+
+/// The first quota of `$quotas` that the request would exceed.
+macro_rules! check_quotas {
+    ($conn:expr, $pool:expr, $scope:expr, $quotas:expr, $sees:expr, $steps:expr, $now:expr) => {{
+        let scope: QuotaScope = $scope;
+        let quotas: &Quotas = $quotas;
+        let sees: Sees<'_> = $sees;
+        let steps: u64 = $steps;
+        let now: time::OffsetDateTime = $now;
+        let refuse = |quota, limit, used, retry_after_s| {
+            Some(QuotaRefusal {
+                quota,
+                scope,
+                limit,
+                used,
+                retry_after_s,
+            })
+        };
+        let mut refusal = None;
+        if let Some(limit) = quotas.active_jobs {
+            let used = active_jobs!(&mut *$conn, $pool, sees);
+            if used >= limit {
+                // A job finishing frees a slot; no time is known, so the
+                // queue's usual hint.
+                refusal = refuse(Quota::ActiveJobs, limit, used, Some(2));
+            }
         }
-    }
-    if let (Some(limit), true) = (quotas.steps_per_day, steps > 0) {
-        let (used, oldest) = steps_today(conn, sees, now).await?;
-        if used.saturating_add(steps) > limit {
-            // The oldest counted episode leaves the window first.
-            let retry = oldest
-                .and_then(|t| clock::parse(&t))
-                .map(|t| (t + DAY - now).whole_seconds().max(1))
-                .and_then(|s| u64::try_from(s).ok());
-            return Ok(refuse(Quota::StepsPerDay, limit, used + steps, retry));
+        if let (None, Some(limit), true) = (&refusal, quotas.steps_per_day, steps > 0) {
+            let (used, oldest) = steps_today!(&mut *$conn, $pool, sees, now);
+            if used.saturating_add(steps) > limit {
+                // The oldest counted episode leaves the window first.
+                let retry = oldest
+                    .and_then(|t| clock::parse(&t))
+                    .map(|t| (t + DAY - now).whole_seconds().max(1))
+                    .and_then(|s| u64::try_from(s).ok());
+                refusal = refuse(Quota::StepsPerDay, limit, used + steps, retry);
+            }
         }
-    }
-    if let Some(limit) = quotas.stored_bytes {
-        let used = stored_bytes(conn, sees).await?;
-        if used >= limit {
-            return Ok(refuse(Quota::StoredBytes, limit, used, None));
+        if let (None, Some(limit)) = (&refusal, quotas.stored_bytes) {
+            let used = stored_bytes!(&mut *$conn, $pool, sees);
+            if used >= limit {
+                refusal = refuse(Quota::StoredBytes, limit, used, None);
+            }
         }
-    }
-    Ok(None)
+        refusal
+    }};
 }
 
 impl Store {
@@ -239,7 +281,11 @@ impl Store {
         payload: &Value,
         admission: &Admission<'_>,
     ) -> Result<Admitted, StoreError> {
-        let mut tx = self.begin_write("admit").await?;
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "admit").await?;
+        // Serialise admissions (see the store docs): the counts below stay
+        // true until this transaction's insert commits.
+        lock_inserts!(pool, tx);
         let active: i64 = sqlx::query_scalar(
             "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND status IN ('queued', 'running')",
         )
@@ -262,7 +308,7 @@ impl Store {
                 QuotaScope::Server => Sees::Everything,
             };
             if let Some(refusal) =
-                check_quotas(&mut tx, scope, quotas, owner, admission.steps, now).await?
+                check_quotas!(&mut *tx, pool, scope, quotas, owner, admission.steps, now)
             {
                 tx.rollback().await?;
                 return Ok(Admitted::OverQuota(refusal));
@@ -287,6 +333,7 @@ impl Store {
         let job = jobs::from_row(&row)?;
         tx.commit().await?;
         Ok(Admitted::Job(Box::new(job)))
+        })
     }
 
     /// The stored bytes quota alone, for storing scenarios (which are not
@@ -298,7 +345,8 @@ impl Store {
         owner_quotas: Option<&Quotas>,
         server_quotas: &Quotas,
     ) -> Result<Option<QuotaRefusal>, StoreError> {
-        let mut conn = self.pool.acquire().await?;
+        with_pool!(self, pool => {
+        let mut conn = pool.acquire().await?;
         let checks = [
             (
                 QuotaScope::Owner,
@@ -311,7 +359,7 @@ impl Store {
             let Some(limit) = quotas.and_then(|q| q.stored_bytes) else {
                 continue;
             };
-            let used = stored_bytes(&mut conn, sees).await?;
+            let used = stored_bytes!(&mut *conn, pool, sees);
             if used >= limit {
                 return Ok(Some(QuotaRefusal {
                     quota: Quota::StoredBytes,
@@ -323,16 +371,19 @@ impl Store {
             }
         }
         Ok(None)
+        })
     }
 
     /// What `owner` uses now, against each quota.
     pub async fn usage(&self, sees: Sees<'_>) -> Result<Usage, StoreError> {
-        let mut conn = self.pool.acquire().await?;
         let now = time::OffsetDateTime::now_utc();
-        Ok(Usage {
-            active_jobs: active_jobs(&mut conn, sees).await?,
-            steps_today: steps_today(&mut conn, sees, now).await?.0,
-            stored_bytes: stored_bytes(&mut conn, sees).await?,
+        with_pool!(self, pool => {
+            let mut conn = pool.acquire().await?;
+            Ok(Usage {
+                active_jobs: active_jobs!(&mut *conn, pool, sees),
+                steps_today: steps_today!(&mut *conn, pool, sees, now).0,
+                stored_bytes: stored_bytes!(&mut *conn, pool, sees),
+            })
         })
     }
 
@@ -340,7 +391,7 @@ impl Store {
     /// keeping checkpoint and progress; a pending cancel request is honoured
     /// instead. `false` if the lease is lost.
     pub async fn release(&self, id: &str, token: &LeaseToken) -> Result<bool, StoreError> {
-        let done = sqlx::query(
+        let done = with_pool!(self, pool => sqlx::query(
             "UPDATE jobs SET
                  status = CASE cancel_requested WHEN 1 THEN 'cancelled' ELSE 'queued' END,
                  finished_at = CASE cancel_requested WHEN 1 THEN $3 ELSE finished_at END,
@@ -351,8 +402,9 @@ impl Store {
         .bind(id)
         .bind(token.as_str())
         .bind(clock::now())
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected() == 1)
+        .execute(pool)
+        .await?
+        .rows_affected());
+        Ok(done == 1)
     }
 }

@@ -6,11 +6,10 @@
 //! service chooses to persist).
 
 use serde_json::Value;
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
 
 use super::page::Keyset;
-use super::{Owner, Page, PageRequest, Sees, Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, Owner, Page, PageRequest, RowExt, Sees, Store, StoreError, clock};
 
 /// A controller to store.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -51,33 +50,35 @@ const COLUMNS: &str = "id, kind, params, source, created_at, owner, owner_key";
 
 /// Binds a [`NewController`] to [`INSERT`] under a new id and creation time
 /// (build it once the transaction holds the write lock; see
-/// [`clock::new_row`]).
-pub(crate) fn insert_query<'a>(
-    controller: &'a NewController,
-) -> sqlx::query::Query<'a, sqlx::Sqlite, sqlx::sqlite::SqliteArguments> {
-    let (id, created_at) = clock::new_row();
-    sqlx::query(INSERT)
-        .bind(id)
-        .bind(controller.kind.as_str())
-        .bind(clock::json_text(&controller.params))
-        .bind(clock::json_text(&controller.source))
-        .bind(created_at)
-        .bind(controller.owner.name.as_deref())
-        .bind(controller.owner.key_id.as_deref())
+/// [`clock::new_row`]). A macro so the query fits either backend's executor.
+macro_rules! insert_query {
+    ($controller:expr) => {{
+        let controller: &$crate::store::NewController = $controller;
+        let (id, created_at) = $crate::store::clock::new_row();
+        sqlx::query($crate::store::controllers::INSERT)
+            .bind(id)
+            .bind(controller.kind.as_str())
+            .bind($crate::store::clock::json_text(&controller.params))
+            .bind($crate::store::clock::json_text(&controller.source))
+            .bind(created_at)
+            .bind(controller.owner.name.as_deref())
+            .bind(controller.owner.key_id.as_deref())
+    }};
 }
+pub(crate) use insert_query;
 
-pub(crate) fn from_row(row: &SqliteRow) -> Result<ControllerRecord, StoreError> {
-    let params: String = row.try_get("params")?;
-    let source: String = row.try_get("source")?;
+pub(crate) fn from_row(row: &impl RowExt) -> Result<ControllerRecord, StoreError> {
+    let params = row.text("params")?;
+    let source = row.text("source")?;
     Ok(ControllerRecord {
-        id: row.try_get("id")?,
-        kind: row.try_get("kind")?,
+        id: row.text("id")?,
+        kind: row.text("kind")?,
         params: clock::parse_json("controllers.params", &params)?,
         source: clock::parse_json("controllers.source", &source)?,
-        created_at: row.try_get("created_at")?,
+        created_at: row.text("created_at")?,
         owner: Owner {
-            name: row.try_get("owner")?,
-            key_id: row.try_get("owner_key")?,
+            name: row.text_opt("owner")?,
+            key_id: row.text_opt("owner_key")?,
         },
     })
 }
@@ -88,22 +89,27 @@ impl Store {
         &self,
         controller: &NewController,
     ) -> Result<ControllerRecord, StoreError> {
-        let mut tx = self.begin_write("insert_controller").await?;
-        let row = insert_query(controller).fetch_one(&mut *tx).await?;
-        let record = from_row(&row)?;
-        tx.commit().await?;
-        Ok(record)
+        with_pool!(self, pool => {
+            let mut tx = begin_write(pool, "insert_controller").await?;
+            lock_inserts!(pool, tx);
+            let row = insert_query!(controller).fetch_one(&mut *tx).await?;
+            let record = from_row(&row)?;
+            tx.commit().await?;
+            Ok(record)
+        })
     }
 
     /// The controller with this id, if stored.
     pub async fn get_controller(&self, id: &str) -> Result<Option<ControllerRecord>, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM controllers WHERE id = $1"
-        )))
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?;
-        row.as_ref().map(from_row).transpose()
+        with_pool!(self, pool => {
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "SELECT {COLUMNS} FROM controllers WHERE id = $1"
+            )))
+            .bind(id)
+            .fetch_optional(pool)
+            .await?;
+            row.as_ref().map(from_row).transpose()
+        })
     }
 
     /// Stored controllers that `sees` includes, newest first.
@@ -113,34 +119,38 @@ impl Store {
         page: &PageRequest,
     ) -> Result<Page<ControllerRecord>, StoreError> {
         let keyset = Keyset::from_request(page)?;
-        let rows = match &keyset.after {
-            None => {
-                sqlx::query(sqlx::AssertSqlSafe(format!(
-                    "SELECT {COLUMNS} FROM controllers WHERE ($1 = 1 OR owner IS $2)
-                     ORDER BY created_at DESC, id DESC LIMIT $3"
-                )))
-                .bind(sees.all())
-                .bind(sees.owner())
-                .bind(keyset.fetch_limit())
-                .fetch_all(&self.pool)
-                .await?
-            }
-            Some((created_at, id)) => {
-                sqlx::query(sqlx::AssertSqlSafe(format!(
-                    "SELECT {COLUMNS} FROM controllers WHERE ($1 = 1 OR owner IS $2)
-                     AND (created_at, id) < ($3, $4)
-                     ORDER BY created_at DESC, id DESC LIMIT $5"
-                )))
-                .bind(sees.all())
-                .bind(sees.owner())
-                .bind(created_at)
-                .bind(id)
-                .bind(keyset.fetch_limit())
-                .fetch_all(&self.pool)
-                .await?
-            }
-        };
-        let items = rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?;
+        let items = with_pool!(self, pool => {
+            let rows = match &keyset.after {
+                None => {
+                    sqlx::query(sqlx::AssertSqlSafe(format!(
+                        "SELECT {COLUMNS} FROM controllers
+                         WHERE ($1 OR owner IS NOT DISTINCT FROM $2)
+                         ORDER BY created_at DESC, id DESC LIMIT $3"
+                    )))
+                    .bind(sees.all())
+                    .bind(sees.owner())
+                    .bind(keyset.fetch_limit())
+                    .fetch_all(pool)
+                    .await?
+                }
+                Some((created_at, id)) => {
+                    sqlx::query(sqlx::AssertSqlSafe(format!(
+                        "SELECT {COLUMNS} FROM controllers
+                         WHERE ($1 OR owner IS NOT DISTINCT FROM $2)
+                         AND (created_at, id) < ($3, $4)
+                         ORDER BY created_at DESC, id DESC LIMIT $5"
+                    )))
+                    .bind(sees.all())
+                    .bind(sees.owner())
+                    .bind(created_at)
+                    .bind(id)
+                    .bind(keyset.fetch_limit())
+                    .fetch_all(pool)
+                    .await?
+                }
+            };
+            rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?
+        });
         Ok(keyset.finish(items, |c| (&c.created_at, &c.id)))
     }
 }

@@ -10,7 +10,8 @@
 //! for every kind of job.
 
 use super::jobs::JobKind;
-use super::{Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, Store, StoreError, clock};
 
 /// The answer of a deletion.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -29,9 +30,12 @@ impl Store {
     /// trajectory. A queued or running job is [`Removal::InUse`] (cancel it
     /// first).
     pub async fn delete_job(&self, kind: JobKind, id: &str) -> Result<Removal, StoreError> {
-        let mut tx = self.begin_write("delete_job").await?;
-        let status: Option<String> =
-            sqlx::query_scalar("SELECT status FROM jobs WHERE id = $1 AND kind = $2")
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "delete_job").await?;
+        let status: Option<String> = sqlx::query_scalar(pool.pick(
+            "SELECT status FROM jobs WHERE id = $1 AND kind = $2",
+            "SELECT status FROM jobs WHERE id = $1 AND kind = $2 FOR UPDATE",
+        ))
                 .bind(id)
                 .bind(kind.as_str())
                 .fetch_optional(&mut *tx)
@@ -57,6 +61,7 @@ impl Store {
             .await?;
         tx.commit().await?;
         Ok(Removal::Removed)
+        })
     }
 
     /// Deletes a stored scenario unless an active job names it.
@@ -71,7 +76,11 @@ impl Store {
     }
 
     async fn delete_referenced(&self, table: &str, id: &str) -> Result<Removal, StoreError> {
-        let mut tx = self.begin_write("delete_referenced").await?;
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "delete_referenced").await?;
+        // No admission may queue a job naming it between the check and the
+        // delete (admissions take the same lock).
+        lock_inserts!(pool, tx);
         let exists: bool = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
             "SELECT EXISTS (SELECT 1 FROM {table} WHERE id = $1)"
         )))
@@ -82,10 +91,12 @@ impl Store {
             tx.rollback().await?;
             return Ok(Removal::Missing);
         }
-        let user: Option<String> = sqlx::query_scalar(
+        let user: Option<String> = sqlx::query_scalar(pool.pick(
             "SELECT id FROM jobs WHERE status IN ('queued', 'running')
              AND instr(payload, $1) > 0 ORDER BY created_at LIMIT 1",
-        )
+            "SELECT id FROM jobs WHERE status IN ('queued', 'running')
+             AND position($1 in payload) > 0 ORDER BY created_at LIMIT 1",
+        ))
         .bind(format!("\"{id}\""))
         .fetch_optional(&mut *tx)
         .await?;
@@ -110,5 +121,6 @@ impl Store {
         .await?;
         tx.commit().await?;
         Ok(Removal::Removed)
+        })
     }
 }

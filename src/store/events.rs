@@ -6,10 +6,9 @@
 //! all writes to the log happen before or in the transaction that ends the job.
 
 use serde_json::Value;
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
 
-use super::{Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, RowExt, Store, StoreError, clock};
 
 /// One stored event.
 #[derive(Clone, Debug, PartialEq)]
@@ -24,41 +23,24 @@ pub struct EventRecord {
     pub created_at: String,
 }
 
-fn from_row(row: &SqliteRow) -> Result<EventRecord, StoreError> {
-    let data: String = row.try_get("data")?;
+fn from_row(row: &impl RowExt) -> Result<EventRecord, StoreError> {
+    let data = row.text("data")?;
     Ok(EventRecord {
-        seq: row.try_get("seq")?,
-        event_type: row.try_get("event_type")?,
+        seq: row.int("seq")?,
+        event_type: row.text("event_type")?,
         data: clock::parse_json("job_events.data", &data)?,
-        created_at: row.try_get("created_at")?,
+        created_at: row.text("created_at")?,
     })
 }
 
 /// The statement that appends an event with the next number of its job.
-/// Safe against concurrent appends because a write statement holds SQLite's
-/// write lock from its start (and callers in a transaction used `BEGIN
-/// IMMEDIATE`); PostgreSQL would lock the job row first.
-const INSERT: &str = "INSERT INTO job_events (job_id, seq, event_type, data, created_at)
+/// Safe against concurrent appends because on SQLite a write statement holds
+/// the write lock from its start (and callers in a transaction used `BEGIN
+/// IMMEDIATE`), and on PostgreSQL callers lock the job row first (an `UPDATE`
+/// of it, or `SELECT … FOR UPDATE`).
+pub(crate) const INSERT: &str = "INSERT INTO job_events (job_id, seq, event_type, data, created_at)
      SELECT $1, COALESCE(MAX(seq), 0) + 1, $2, $3, $4 FROM job_events WHERE job_id = $1
      RETURNING seq";
-
-/// Appends an event inside a caller's transaction; returns its number.
-pub(crate) async fn insert_event(
-    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
-    job_id: &str,
-    event_type: &str,
-    data: &Value,
-    now: &str,
-) -> Result<i64, StoreError> {
-    let seq = sqlx::query_scalar(INSERT)
-        .bind(job_id)
-        .bind(event_type)
-        .bind(clock::json_text(data))
-        .bind(now)
-        .fetch_one(&mut **tx)
-        .await?;
-    Ok(seq)
-}
 
 impl Store {
     /// Appends an event of any type to a job's log and returns its number.
@@ -70,20 +52,39 @@ impl Store {
         event_type: &str,
         data: &Value,
     ) -> Result<i64, StoreError> {
-        let seq = sqlx::query_scalar(INSERT)
+        let now = clock::now();
+        let data = clock::json_text(data);
+        let appended: Result<i64, sqlx::Error> = with_pool!(self, pool => async {
+            let mut tx = begin_write(pool, "append_event").await?;
+            let job: Option<String> = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+                "SELECT id FROM jobs WHERE id = $1{}",
+                pool.for_update()
+            )))
             .bind(job_id)
-            .bind(event_type)
-            .bind(clock::json_text(data))
-            .bind(clock::now())
-            .fetch_one(&self.pool)
-            .await
-            .map_err(|e| match &e {
-                sqlx::Error::Database(db) if db.is_foreign_key_violation() => {
-                    StoreError::not_found("job", job_id)
-                }
-                _ => StoreError::Database(e),
-            })?;
-        Ok(seq)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if job.is_none() {
+                tx.rollback().await?;
+                return Err(sqlx::Error::RowNotFound);
+            }
+            let seq = sqlx::query_scalar(INSERT)
+                .bind(job_id)
+                .bind(event_type)
+                .bind(&data)
+                .bind(&now)
+                .fetch_one(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            Ok(seq)
+        }
+        .await);
+        appended.map_err(|e| match &e {
+            sqlx::Error::RowNotFound => StoreError::not_found("job", job_id),
+            sqlx::Error::Database(db) if db.is_foreign_key_violation() => {
+                StoreError::not_found("job", job_id)
+            }
+            _ => StoreError::Database(e),
+        })
     }
 
     /// The job's events numbered after `after_seq` (all with `None`), in order.
@@ -93,14 +94,16 @@ impl Store {
         job_id: &str,
         after_seq: Option<i64>,
     ) -> Result<Vec<EventRecord>, StoreError> {
-        let rows = sqlx::query(
-            "SELECT seq, event_type, data, created_at FROM job_events
-             WHERE job_id = $1 AND seq > $2 ORDER BY seq",
-        )
-        .bind(job_id)
-        .bind(after_seq.unwrap_or(0))
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(from_row).collect()
+        with_pool!(self, pool => {
+            let rows = sqlx::query(
+                "SELECT seq, event_type, data, created_at FROM job_events
+                 WHERE job_id = $1 AND seq > $2 ORDER BY seq",
+            )
+            .bind(job_id)
+            .bind(after_seq.unwrap_or(0))
+            .fetch_all(pool)
+            .await?;
+            rows.iter().map(from_row).collect()
+        })
     }
 }

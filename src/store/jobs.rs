@@ -17,11 +17,10 @@
 use std::fmt;
 
 use serde_json::Value;
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
 
 use super::page::Keyset;
-use super::{Owner, Page, PageRequest, Sees, Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, Owner, Page, PageRequest, RowExt, Sees, Store, StoreError, clock};
 
 /// What a job does. Stored as plain text so a new kind needs no migration.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -200,38 +199,38 @@ fn parse_status(name: &str) -> Result<JobStatus, StoreError> {
         .ok_or_else(|| StoreError::Corrupt(format!("unknown job status {name:?}")))
 }
 
-pub(crate) fn from_row(row: &SqliteRow) -> Result<JobRecord, StoreError> {
-    let kind: String = row.try_get("kind")?;
-    let status: String = row.try_get("status")?;
-    let payload: String = row.try_get("payload")?;
-    let attempts: i64 = row.try_get("attempts")?;
-    let max_attempts: i64 = row.try_get("max_attempts")?;
-    let priority: i64 = row.try_get("priority")?;
+pub(crate) fn from_row(row: &impl RowExt) -> Result<JobRecord, StoreError> {
+    let kind = row.text("kind")?;
+    let status = row.text("status")?;
+    let payload = row.text("payload")?;
+    let attempts = row.int("attempts")?;
+    let max_attempts = row.int("max_attempts")?;
+    let priority = row.int("priority")?;
     let corrupt = |what: &str| StoreError::Corrupt(format!("jobs.{what} out of range"));
     Ok(JobRecord {
-        id: row.try_get("id")?,
+        id: row.text("id")?,
         kind: JobKind::from_name(&kind)
             .ok_or_else(|| StoreError::Corrupt(format!("unknown job kind {kind:?}")))?,
         status: parse_status(&status)?,
         payload: clock::parse_json("jobs.payload", &payload)?,
-        result: clock::parse_json_opt("jobs.result", row.try_get("result")?)?,
-        error: row.try_get("error")?,
-        progress: clock::parse_json_opt("jobs.progress", row.try_get("progress")?)?,
+        result: clock::parse_json_opt("jobs.result", row.text_opt("result")?)?,
+        error: row.text_opt("error")?,
+        progress: clock::parse_json_opt("jobs.progress", row.text_opt("progress")?)?,
         priority: i32::try_from(priority).map_err(|_| corrupt("priority"))?,
         attempts: u32::try_from(attempts).map_err(|_| corrupt("attempts"))?,
         max_attempts: u32::try_from(max_attempts).map_err(|_| corrupt("max_attempts"))?,
-        cancel_requested: row.try_get("cancel_requested")?,
-        idempotency_key: row.try_get("idempotency_key")?,
-        worker: row.try_get("lease_owner")?,
-        lease_expires_at: row.try_get("lease_expires_at")?,
-        controller_id: row.try_get("controller_id")?,
-        created_at: row.try_get("created_at")?,
-        started_at: row.try_get("started_at")?,
-        finished_at: row.try_get("finished_at")?,
-        updated_at: row.try_get("updated_at")?,
+        cancel_requested: row.int("cancel_requested")? != 0,
+        idempotency_key: row.text_opt("idempotency_key")?,
+        worker: row.text_opt("lease_owner")?,
+        lease_expires_at: row.text_opt("lease_expires_at")?,
+        controller_id: row.text_opt("controller_id")?,
+        created_at: row.text("created_at")?,
+        started_at: row.text_opt("started_at")?,
+        finished_at: row.text_opt("finished_at")?,
+        updated_at: row.text("updated_at")?,
         owner: Owner {
-            name: row.try_get("owner")?,
-            key_id: row.try_get("owner_key")?,
+            name: row.text_opt("owner")?,
+            key_id: row.text_opt("owner_key")?,
         },
     })
 }
@@ -246,7 +245,10 @@ impl Store {
         payload: &Value,
         opts: &EnqueueOptions,
     ) -> Result<Enqueued, StoreError> {
-        let mut tx = self.begin_write("enqueue").await?;
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "enqueue").await?;
+        // Also makes two enqueues with one key see each other's row.
+        lock_inserts!(pool, tx);
         if let Some(key) = &opts.idempotency_key {
             let existing = sqlx::query(concat!(
                 "SELECT ",
@@ -282,7 +284,7 @@ impl Store {
         .bind(id)
         .bind(kind.as_str())
         .bind(clock::json_text(payload))
-        .bind(opts.priority)
+        .bind(i64::from(opts.priority))
         .bind(i64::from(opts.max_attempts.max(1)))
         .bind(opts.idempotency_key.as_deref())
         .bind(now)
@@ -293,19 +295,22 @@ impl Store {
         let job = from_row(&row)?;
         tx.commit().await?;
         Ok(Enqueued { job, created: true })
+        })
     }
 
     /// The job with this id, if stored.
     pub async fn get_job(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
-        let row = sqlx::query(concat!(
-            "SELECT ",
-            job_columns!(),
-            " FROM jobs WHERE id = $1"
-        ))
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?;
-        row.as_ref().map(from_row).transpose()
+        with_pool!(self, pool => {
+            let row = sqlx::query(concat!(
+                "SELECT ",
+                job_columns!(),
+                " FROM jobs WHERE id = $1"
+            ))
+            .bind(id)
+            .fetch_optional(pool)
+            .await?;
+            row.as_ref().map(from_row).transpose()
+        })
     }
 
     /// Jobs of one kind (or all kinds) that `sees` includes, newest first.
@@ -319,51 +324,57 @@ impl Store {
         // `$1 IS NULL OR kind = $1` keeps one statement for both filters; the
         // cursor gets its own statement so a deep page starts at its key.
         let kind = kind.map(JobKind::as_str);
-        let rows = match &keyset.after {
-            None => {
-                sqlx::query(concat!(
-                    "SELECT ",
-                    job_columns!(),
-                    " FROM jobs WHERE ($1 IS NULL OR kind = $1) AND ($2 = 1 OR owner IS $3)
-                     ORDER BY created_at DESC, id DESC LIMIT $4"
-                ))
-                .bind(kind)
-                .bind(sees.all())
-                .bind(sees.owner())
-                .bind(keyset.fetch_limit())
-                .fetch_all(&self.pool)
-                .await?
-            }
-            Some((created_at, id)) => {
-                sqlx::query(concat!(
-                    "SELECT ",
-                    job_columns!(),
-                    " FROM jobs WHERE ($1 IS NULL OR kind = $1) AND ($2 = 1 OR owner IS $3)
-                     AND (created_at, id) < ($4, $5)
-                     ORDER BY created_at DESC, id DESC LIMIT $6"
-                ))
-                .bind(kind)
-                .bind(sees.all())
-                .bind(sees.owner())
-                .bind(created_at)
-                .bind(id)
-                .bind(keyset.fetch_limit())
-                .fetch_all(&self.pool)
-                .await?
-            }
-        };
-        let items = rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?;
+        let items = with_pool!(self, pool => {
+            let rows = match &keyset.after {
+                None => {
+                    sqlx::query(concat!(
+                        "SELECT ",
+                        job_columns!(),
+                        " FROM jobs WHERE ($1 IS NULL OR kind = $1)
+                         AND ($2 OR owner IS NOT DISTINCT FROM $3)
+                         ORDER BY created_at DESC, id DESC LIMIT $4"
+                    ))
+                    .bind(kind)
+                    .bind(sees.all())
+                    .bind(sees.owner())
+                    .bind(keyset.fetch_limit())
+                    .fetch_all(pool)
+                    .await?
+                }
+                Some((created_at, id)) => {
+                    sqlx::query(concat!(
+                        "SELECT ",
+                        job_columns!(),
+                        " FROM jobs WHERE ($1 IS NULL OR kind = $1)
+                         AND ($2 OR owner IS NOT DISTINCT FROM $3)
+                         AND (created_at, id) < ($4, $5)
+                         ORDER BY created_at DESC, id DESC LIMIT $6"
+                    ))
+                    .bind(kind)
+                    .bind(sees.all())
+                    .bind(sees.owner())
+                    .bind(created_at)
+                    .bind(id)
+                    .bind(keyset.fetch_limit())
+                    .fetch_all(pool)
+                    .await?
+                }
+            };
+            rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?
+        });
         Ok(keyset.finish(items, |j| (&j.created_at, &j.id)))
     }
 
     /// Jobs of this kind that are queued or running (for admission control).
     pub async fn count_active(&self, kind: JobKind) -> Result<u64, StoreError> {
-        let count: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND status IN ('queued', 'running')",
-        )
-        .bind(kind.as_str())
-        .fetch_one(&self.pool)
-        .await?;
+        let count: i64 = with_pool!(self, pool => {
+            sqlx::query_scalar(
+                "SELECT COUNT(*) FROM jobs WHERE kind = $1 AND status IN ('queued', 'running')",
+            )
+            .bind(kind.as_str())
+            .fetch_one(pool)
+            .await?
+        });
         Ok(u64::try_from(count).unwrap_or(0))
     }
 
@@ -374,7 +385,7 @@ impl Store {
     pub async fn request_cancel(&self, id: &str) -> Result<Option<JobStatus>, StoreError> {
         // One statement, so no claim can slip between reading the status and
         // writing it. SET expressions all see the row as it was.
-        let status: Option<String> = sqlx::query_scalar(
+        let status: Option<String> = with_pool!(self, pool => sqlx::query_scalar(
             "UPDATE jobs SET
                  status = CASE status WHEN 'queued' THEN 'cancelled' ELSE status END,
                  cancel_requested = CASE WHEN status IN ('queued', 'running') THEN 1
@@ -387,8 +398,8 @@ impl Store {
         )
         .bind(id)
         .bind(clock::now())
-        .fetch_optional(&self.pool)
-        .await?;
+        .fetch_optional(pool)
+        .await?);
         status.as_deref().map(parse_status).transpose()
     }
 }

@@ -7,10 +7,8 @@
 //! The lookup is by the hash's unique index, so no comparison of secrets
 //! happens in application code.
 
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
-
-use super::{Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{RowExt, Store, StoreError, clock};
 
 /// What a key may do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -59,16 +57,16 @@ pub struct KeyRecord {
     pub revoked_at: Option<String>,
 }
 
-fn from_row(row: &SqliteRow) -> Result<KeyRecord, StoreError> {
-    let scope: String = row.try_get("scope")?;
+fn from_row(row: &impl RowExt) -> Result<KeyRecord, StoreError> {
+    let scope = row.text("scope")?;
     Ok(KeyRecord {
-        id: row.try_get("id")?,
-        name: row.try_get("name")?,
+        id: row.text("id")?,
+        name: row.text("name")?,
         scope: Scope::from_name(&scope)
             .ok_or_else(|| StoreError::Corrupt(format!("unknown key scope {scope:?}")))?,
-        prefix: row.try_get("prefix")?,
-        created_at: row.try_get("created_at")?,
-        revoked_at: row.try_get("revoked_at")?,
+        prefix: row.text("prefix")?,
+        created_at: row.text("created_at")?,
+        revoked_at: row.text_opt("revoked_at")?,
     })
 }
 
@@ -83,7 +81,8 @@ impl Store {
         prefix: &str,
         hash: &str,
     ) -> Result<KeyRecord, StoreError> {
-        let mut tx = self.begin_write("insert_key").await?;
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "insert_key").await?;
         let (id, created_at) = clock::new_row();
         let row = sqlx::query(
             "INSERT INTO api_keys (id, name, scope, prefix, hash, created_at)
@@ -101,36 +100,42 @@ impl Store {
         let key = from_row(&row)?;
         tx.commit().await?;
         Ok(key)
+        })
     }
 
     /// The key whose token hashes to `hash`, revoked or not.
     pub async fn key_by_hash(&self, hash: &str) -> Result<Option<KeyRecord>, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM api_keys WHERE hash = $1"
-        )))
-        .bind(hash)
-        .fetch_optional(&self.pool)
-        .await?;
-        row.as_ref().map(from_row).transpose()
+        with_pool!(self, pool => {
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "SELECT {COLUMNS} FROM api_keys WHERE hash = $1"
+            )))
+            .bind(hash)
+            .fetch_optional(pool)
+            .await?;
+            row.as_ref().map(from_row).transpose()
+        })
     }
 
     /// Every key, oldest first.
     pub async fn list_keys(&self) -> Result<Vec<KeyRecord>, StoreError> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM api_keys ORDER BY created_at, id"
-        )))
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(from_row).collect()
+        with_pool!(self, pool => {
+            let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "SELECT {COLUMNS} FROM api_keys ORDER BY created_at, id"
+            )))
+            .fetch_all(pool)
+            .await?;
+            rows.iter().map(from_row).collect()
+        })
     }
 
     /// Whether any key that is not revoked exists (without one, a service on
     /// loopback runs open).
     pub async fn any_active_key(&self) -> Result<bool, StoreError> {
-        let found: bool =
+        let found: bool = with_pool!(self, pool => {
             sqlx::query_scalar("SELECT EXISTS (SELECT 1 FROM api_keys WHERE revoked_at IS NULL)")
-                .fetch_one(&self.pool)
-                .await?;
+                .fetch_one(pool)
+                .await?
+        });
         Ok(found)
     }
 
@@ -139,7 +144,8 @@ impl Store {
     /// first time), `None` when nothing matches, and a conflict when a prefix
     /// matches several keys.
     pub async fn revoke_key(&self, id_or_prefix: &str) -> Result<Option<KeyRecord>, StoreError> {
-        let mut tx = self.begin_write("revoke_key").await?;
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "revoke_key").await?;
         let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
             "SELECT {COLUMNS} FROM api_keys WHERE id = $1 OR prefix = $1"
         )))
@@ -170,5 +176,6 @@ impl Store {
         let key = from_row(&row)?;
         tx.commit().await?;
         Ok(Some(key))
+        })
     }
 }

@@ -16,7 +16,8 @@ use serde_json::Value;
 
 use super::controllers::{self, ControllerRecord, NewController};
 use super::jobs::{self, JobKind, JobRecord};
-use super::{Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, Store, StoreError, clock};
 
 /// Proof of holding a job's lease, returned by [`Store::claim`].
 #[derive(Clone, PartialEq, Eq)]
@@ -70,6 +71,42 @@ pub enum LeaseStatus {
     Lost,
 }
 
+/// The claim statement; `$lock` ends the inner `SELECT` (PostgreSQL skips
+/// rows other claimers hold).
+macro_rules! claim_sql {
+    ($lock:literal) => {
+        concat!(
+            "UPDATE jobs SET status = 'running', lease_token = $1, lease_owner = $2,
+                 lease_expires_at = $3, attempts = attempts + 1, started_at = $4,
+                 updated_at = $4
+             WHERE id = (SELECT id FROM jobs
+                         WHERE status = 'queued' AND kind IN ($5, $6, $7)
+                         ORDER BY priority DESC, created_at, id
+                         LIMIT 1",
+            $lock,
+            ")
+               AND status = 'queued'
+             RETURNING ",
+            job_columns!()
+        )
+    };
+}
+
+/// The kinds as three bind values for `kind IN ($a, $b, $c)`: the list
+/// deduplicated and padded with its first kind (there are three kinds), so
+/// one statement text serves every list on both backends.
+fn kind_binds(kinds: &[JobKind]) -> [&'static str; 3] {
+    let mut out = [kinds[0].as_str(); 3];
+    let mut n = 0;
+    for kind in JobKind::ALL {
+        if kinds.contains(&kind) {
+            out[n] = kind.as_str();
+            n += 1;
+        }
+    }
+    out
+}
+
 impl Store {
     /// Claims the best queued job of one of `kinds` (highest priority, then
     /// oldest) for `worker`, holding it for `lease`. Returns `None` when no
@@ -77,7 +114,9 @@ impl Store {
     /// queued in the same millisecond are taken in id order, i.e. arbitrarily.)
     ///
     /// The claim is one `UPDATE … WHERE id = (SELECT …) RETURNING`, so two
-    /// claimers never get the same job; in the same transaction it discards
+    /// claimers never get the same job (on PostgreSQL the inner `SELECT` is
+    /// `FOR UPDATE SKIP LOCKED`: concurrent claimers in other processes skip
+    /// the row instead of waiting for it); in the same transaction it discards
     /// trajectory chunks of earlier attempts and reads the checkpoint.
     pub async fn claim(
         &self,
@@ -88,74 +127,70 @@ impl Store {
         if kinds.is_empty() {
             return Ok(None);
         }
-        let kinds_json =
-            Value::from(kinds.iter().map(|k| k.as_str()).collect::<Vec<_>>()).to_string();
+        let [k1, k2, k3] = kind_binds(kinds);
         let token = uuid::Uuid::new_v4().to_string();
         let (now, expires) = clock::now_and_after(lease);
 
-        // Idle workers poll: answer "nothing to do" from a read, without
-        // taking the write lock. A job queued right after is found next poll.
-        let any_queued: bool = sqlx::query_scalar(
-            "SELECT EXISTS (SELECT 1 FROM jobs WHERE status = 'queued'
-                            AND kind IN (SELECT value FROM json_each($1)))",
-        )
-        .bind(&kinds_json)
-        .fetch_one(&self.pool)
-        .await?;
-        if !any_queued {
-            return Ok(None);
-        }
-
-        let mut tx = self.begin_write("claim").await?;
-        // PostgreSQL: the inner SELECT adds `FOR UPDATE SKIP LOCKED` and the
-        // kind filter becomes `kind = ANY($5)`.
-        let row = sqlx::query(concat!(
-            "UPDATE jobs SET status = 'running', lease_token = $1, lease_owner = $2,
-                 lease_expires_at = $3, attempts = attempts + 1, started_at = $4,
-                 updated_at = $4
-             WHERE id = (SELECT id FROM jobs
-                         WHERE status = 'queued'
-                           AND kind IN (SELECT value FROM json_each($5))
-                         ORDER BY priority DESC, created_at, id
-                         LIMIT 1)
-               AND status = 'queued'
-             RETURNING ",
-            job_columns!()
-        ))
-        .bind(&token)
-        .bind(worker)
-        .bind(&expires)
-        .bind(&now)
-        .bind(&kinds_json)
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(row) = row else {
-            // Another worker took it.
-            tx.rollback().await?;
-            return Ok(None);
-        };
-        let record = jobs::from_row(&row)?;
-        let attempt = record.attempts;
-
-        // Chunks belong to one attempt; a new attempt starts an empty
-        // trajectory (see trajectories.rs).
-        sqlx::query("DELETE FROM trajectory_chunks WHERE job_id = $1 AND attempt <> $2")
-            .bind(&record.id)
-            .bind(i64::from(attempt))
-            .execute(&mut *tx)
+        let claimed = with_pool!(self, pool => {
+            // Idle workers poll: answer "nothing to do" from a read, without
+            // taking the write lock. A job queued right after is found next poll.
+            let any_queued: bool = sqlx::query_scalar(
+                "SELECT EXISTS (SELECT 1 FROM jobs WHERE status = 'queued'
+                                AND kind IN ($1, $2, $3))",
+            )
+            .bind(k1)
+            .bind(k2)
+            .bind(k3)
+            .fetch_one(pool)
             .await?;
-        sqlx::query("DELETE FROM trajectories WHERE job_id = $1 AND attempt <> $2")
-            .bind(&record.id)
-            .bind(i64::from(attempt))
-            .execute(&mut *tx)
+            if !any_queued {
+                return Ok(None);
+            }
+
+            let mut tx = begin_write(pool, "claim").await?;
+            let row = sqlx::query(pool.pick(
+                claim_sql!(""),
+                claim_sql!(" FOR UPDATE SKIP LOCKED"),
+            ))
+            .bind(&token)
+            .bind(worker)
+            .bind(&expires)
+            .bind(&now)
+            .bind(k1)
+            .bind(k2)
+            .bind(k3)
+            .fetch_optional(&mut *tx)
             .await?;
-        let checkpoint: Option<String> =
-            sqlx::query_scalar("SELECT state FROM job_checkpoints WHERE job_id = $1")
+            let Some(row) = row else {
+                // Another worker took it.
+                tx.rollback().await?;
+                return Ok(None);
+            };
+            let record = jobs::from_row(&row)?;
+            let attempt = record.attempts;
+
+            // Chunks belong to one attempt; a new attempt starts an empty
+            // trajectory (see trajectories.rs).
+            sqlx::query("DELETE FROM trajectory_chunks WHERE job_id = $1 AND attempt <> $2")
                 .bind(&record.id)
-                .fetch_optional(&mut *tx)
+                .bind(i64::from(attempt))
+                .execute(&mut *tx)
                 .await?;
-        tx.commit().await?;
-
+            sqlx::query("DELETE FROM trajectories WHERE job_id = $1 AND attempt <> $2")
+                .bind(&record.id)
+                .bind(i64::from(attempt))
+                .execute(&mut *tx)
+                .await?;
+            let checkpoint: Option<String> =
+                sqlx::query_scalar("SELECT state FROM job_checkpoints WHERE job_id = $1")
+                    .bind(&record.id)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+            tx.commit().await?;
+            (record, checkpoint)
+        });
+        let (record, checkpoint) = claimed;
+        let attempt = record.attempts;
         Ok(Some(ClaimedJob {
             checkpoint: clock::parse_json_opt("job_checkpoints.state", checkpoint)?,
             record,
@@ -175,21 +210,25 @@ impl Store {
         progress: Option<&Value>,
     ) -> Result<LeaseStatus, StoreError> {
         let (now, expires) = clock::now_and_after(lease);
-        let cancel: Option<bool> = sqlx::query_scalar(
-            "UPDATE jobs SET lease_expires_at = $3, progress = COALESCE($4, progress),
-                 updated_at = $5
-             WHERE id = $1 AND lease_token = $2 AND status = 'running'
-             RETURNING cancel_requested",
-        )
-        .bind(id)
-        .bind(token.as_str())
-        .bind(expires)
-        .bind(progress.map(clock::json_text))
-        .bind(now)
-        .fetch_optional(&self.pool)
-        .await?;
+        let cancel: Option<i64> = with_pool!(self, pool => {
+            sqlx::query_scalar(
+                "UPDATE jobs SET lease_expires_at = $3, progress = COALESCE($4, progress),
+                     updated_at = $5
+                 WHERE id = $1 AND lease_token = $2 AND status = 'running'
+                 RETURNING cancel_requested",
+            )
+            .bind(id)
+            .bind(token.as_str())
+            .bind(&expires)
+            .bind(progress.map(clock::json_text))
+            .bind(&now)
+            .fetch_optional(pool)
+            .await?
+        });
         Ok(match cancel {
-            Some(cancel_requested) => LeaseStatus::Held { cancel_requested },
+            Some(flag) => LeaseStatus::Held {
+                cancel_requested: flag != 0,
+            },
             None => LeaseStatus::Lost,
         })
     }
@@ -207,38 +246,48 @@ impl Store {
         progress: &Value,
     ) -> Result<Option<i64>, StoreError> {
         let now = clock::now();
-        let mut tx = self.begin_write("checkpoint_generation").await?;
-        let held = sqlx::query(
-            "UPDATE jobs SET progress = $3, updated_at = $4
-             WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-        )
-        .bind(id)
-        .bind(token.as_str())
-        .bind(clock::json_text(progress))
-        .bind(&now)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected()
-            == 1;
-        if !held {
-            return Ok(None);
-        }
-        let seq = super::events::insert_event(&mut tx, id, "generation", event, &now).await?;
-        sqlx::query(
-            "INSERT INTO job_checkpoints (job_id, state, event_seq, updated_at)
-             VALUES ($1, $2, $3, $4)
-             ON CONFLICT (job_id) DO UPDATE SET
-                 state = excluded.state, event_seq = excluded.event_seq,
-                 updated_at = excluded.updated_at",
-        )
-        .bind(id)
-        .bind(clock::json_text(state))
-        .bind(seq)
-        .bind(&now)
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(Some(seq))
+        with_pool!(self, pool => {
+            let mut tx = begin_write(pool, "checkpoint_generation").await?;
+            // The UPDATE also locks the job row (PostgreSQL), which keeps the
+            // event numbers of concurrent appends unique.
+            let held = sqlx::query(
+                "UPDATE jobs SET progress = $3, updated_at = $4
+                 WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+            )
+            .bind(id)
+            .bind(token.as_str())
+            .bind(clock::json_text(progress))
+            .bind(&now)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+                == 1;
+            if !held {
+                return Ok(None);
+            }
+            let seq: i64 = sqlx::query_scalar(super::events::INSERT)
+                .bind(id)
+                .bind("generation")
+                .bind(clock::json_text(event))
+                .bind(&now)
+                .fetch_one(&mut *tx)
+                .await?;
+            sqlx::query(
+                "INSERT INTO job_checkpoints (job_id, state, event_seq, updated_at)
+                 VALUES ($1, $2, $3, $4)
+                 ON CONFLICT (job_id) DO UPDATE SET
+                     state = excluded.state, event_seq = excluded.event_seq,
+                     updated_at = excluded.updated_at",
+            )
+            .bind(id)
+            .bind(clock::json_text(state))
+            .bind(seq)
+            .bind(&now)
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            Ok(Some(seq))
+        })
     }
 
     /// Marks the job completed with `result`. `false` if the lease is lost.
@@ -248,18 +297,21 @@ impl Store {
         token: &LeaseToken,
         result: &Value,
     ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE jobs SET status = 'completed', result = $3, lease_token = NULL,
-                 lease_expires_at = NULL, finished_at = $4, updated_at = $4
-             WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-        )
-        .bind(id)
-        .bind(token.as_str())
-        .bind(clock::json_text(result))
-        .bind(clock::now())
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected() == 1)
+        let done = with_pool!(self, pool => {
+            sqlx::query(
+                "UPDATE jobs SET status = 'completed', result = $3, lease_token = NULL,
+                     lease_expires_at = NULL, finished_at = $4, updated_at = $4
+                 WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+            )
+            .bind(id)
+            .bind(token.as_str())
+            .bind(clock::json_text(result))
+            .bind(clock::now())
+            .execute(pool)
+            .await?
+            .rows_affected()
+        });
+        Ok(done == 1)
     }
 
     /// Completes a tuning job in one transaction: stores `controller`, links it
@@ -273,29 +325,33 @@ impl Store {
         result: &Value,
         controller: &NewController,
     ) -> Result<Option<ControllerRecord>, StoreError> {
-        let mut tx = self.begin_write("complete_tuning").await?;
-        let row = controllers::insert_query(controller)
-            .fetch_one(&mut *tx)
+        with_pool!(self, pool => {
+            let mut tx = begin_write(pool, "complete_tuning").await?;
+            lock_inserts!(pool, tx);
+            let row = controllers::insert_query!(controller)
+                .fetch_one(&mut *tx)
+                .await?;
+            let created = controllers::from_row(&row)?;
+            let done = sqlx::query(
+                "UPDATE jobs SET status = 'completed', result = $3, controller_id = $4,
+                     lease_token = NULL, lease_expires_at = NULL, finished_at = $5,
+                     updated_at = $5
+                 WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+            )
+            .bind(id)
+            .bind(token.as_str())
+            .bind(clock::json_text(result))
+            .bind(&created.id)
+            .bind(clock::now())
+            .execute(&mut *tx)
             .await?;
-        let created = controllers::from_row(&row)?;
-        let done = sqlx::query(
-            "UPDATE jobs SET status = 'completed', result = $3, controller_id = $4,
-                 lease_token = NULL, lease_expires_at = NULL, finished_at = $5, updated_at = $5
-             WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-        )
-        .bind(id)
-        .bind(token.as_str())
-        .bind(clock::json_text(result))
-        .bind(&created.id)
-        .bind(clock::now())
-        .execute(&mut *tx)
-        .await?;
-        if done.rows_affected() != 1 {
-            // Dropping the transaction rolls the controller back.
-            return Ok(None);
-        }
-        tx.commit().await?;
-        Ok(Some(created))
+            if done.rows_affected() != 1 {
+                // Dropping the transaction rolls the controller back.
+                return Ok(None);
+            }
+            tx.commit().await?;
+            Ok(Some(created))
+        })
     }
 
     /// Marks the job failed with `error` (no retry: the worker decided).
@@ -306,18 +362,21 @@ impl Store {
         token: &LeaseToken,
         error: &str,
     ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE jobs SET status = 'failed', error = $3, lease_token = NULL,
-                 lease_expires_at = NULL, finished_at = $4, updated_at = $4
-             WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-        )
-        .bind(id)
-        .bind(token.as_str())
-        .bind(error)
-        .bind(clock::now())
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected() == 1)
+        let done = with_pool!(self, pool => {
+            sqlx::query(
+                "UPDATE jobs SET status = 'failed', error = $3, lease_token = NULL,
+                     lease_expires_at = NULL, finished_at = $4, updated_at = $4
+                 WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+            )
+            .bind(id)
+            .bind(token.as_str())
+            .bind(error)
+            .bind(clock::now())
+            .execute(pool)
+            .await?
+            .rows_affected()
+        });
+        Ok(done == 1)
     }
 
     /// The worker stopped at a safe point after a cancel request: marks the
@@ -328,17 +387,20 @@ impl Store {
         id: &str,
         token: &LeaseToken,
     ) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE jobs SET status = 'cancelled', lease_token = NULL, lease_expires_at = NULL,
-                 finished_at = $3, updated_at = $3
-             WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-        )
-        .bind(id)
-        .bind(token.as_str())
-        .bind(clock::now())
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected() == 1)
+        let done = with_pool!(self, pool => {
+            sqlx::query(
+                "UPDATE jobs SET status = 'cancelled', lease_token = NULL, lease_expires_at = NULL,
+                     finished_at = $3, updated_at = $3
+                 WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+            )
+            .bind(id)
+            .bind(token.as_str())
+            .bind(clock::now())
+            .execute(pool)
+            .await?
+            .rows_affected()
+        });
+        Ok(done == 1)
     }
 
     /// Takes expired leases away from their (presumed dead) workers and
@@ -350,11 +412,11 @@ impl Store {
     /// * queued again otherwise, to resume from its checkpoint.
     ///
     /// Run it at startup (before workers claim) and periodically, e.g. every
-    /// half lease.
+    /// half lease. Reapers of several processes may run at once: each
+    /// statement re-checks `status = 'running'` on the row it changes, so a
+    /// job is reaped once.
     pub async fn reap_expired(&self) -> Result<usize, StoreError> {
         let now = clock::now();
-        let mut tx = self.begin_write("reap_expired").await?;
-        let mut changed = 0;
         let statements = [
             "UPDATE jobs SET status = 'cancelled', lease_token = NULL, lease_expires_at = NULL,
                  finished_at = $1, updated_at = $1
@@ -368,14 +430,19 @@ impl Store {
                  updated_at = $1
              WHERE status = 'running' AND lease_expires_at < $1",
         ];
-        for sql in statements {
-            changed += sqlx::query(sql)
-                .bind(&now)
-                .execute(&mut *tx)
-                .await?
-                .rows_affected();
-        }
-        tx.commit().await?;
+        let changed = with_pool!(self, pool => {
+            let mut tx = begin_write(pool, "reap_expired").await?;
+            let mut changed = 0;
+            for sql in statements {
+                changed += sqlx::query(sql)
+                    .bind(&now)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+            }
+            tx.commit().await?;
+            changed
+        });
         Ok(usize::try_from(changed).unwrap_or(usize::MAX))
     }
 }

@@ -1,8 +1,9 @@
 //! Storage and the durable job queue: the only place in culdesac that writes SQL.
 //!
 //! Everything the service keeps — user scenarios, controllers, jobs (episodes,
-//! tuning runs, later comparisons), their event logs, GA checkpoints and
-//! episode trajectories — lives in one SQLite file behind the [`Store`] type.
+//! tuning runs, comparisons), their event logs, GA checkpoints and episode
+//! trajectories — lives in one SQLite file or one PostgreSQL database behind
+//! the [`Store`] type.
 //! The rest of the program calls its async methods and never sees a query.
 //!
 //! # Invariants
@@ -15,7 +16,8 @@
 //!   checkpoint plus progress, a finished tuning run plus its controller, a
 //!   chunk plus the trajectory summary) runs in one transaction. A process
 //!   killed part-way leaves the state from before the transaction.
-//! * **Read-then-write transactions start with `BEGIN IMMEDIATE`**, which takes
+//! * **Read-then-write transactions start with `BEGIN IMMEDIATE`** on SQLite
+//!   (on PostgreSQL: `BEGIN` and row locks, see "Two backends"), which takes
 //!   SQLite's write lock up front and so waits on the busy timeout. A deferred
 //!   `BEGIN` that reads and then writes can fail with `SQLITE_BUSY_SNAPSHOT`,
 //!   which ignores the busy timeout. Single-statement writes run in autocommit
@@ -27,8 +29,9 @@
 //!   the old token matches nothing, so a worker that was presumed dead cannot
 //!   overwrite the new owner's work. An expired lease that has not been reaped
 //!   yet is still held: the reaper, not the clock, takes a lease away.
-//! * **The database row is the source of truth.** In-process channels may wake
-//!   readers sooner, but a restart recovers everything from the file: running
+//! * **The database row is the source of truth.** Channels (in-process, or
+//!   `NOTIFY`) may wake readers sooner, but a restart recovers everything from
+//!   the database: running
 //!   jobs of a killed process are requeued by [`Store::reap_expired`] and resume
 //!   from their last checkpoint (returned by [`Store::claim`]).
 //!
@@ -52,18 +55,68 @@
 //! * Placeholders are `$1, $2, …`, which SQLite (through sqlx) and PostgreSQL
 //!   both read.
 //!
-//! # A PostgreSQL backend
+//! # Two backends
 //!
-//! The public surface is the set of methods on [`Store`]; callers depend on
-//! nothing else. A PostgreSQL backend would turn the `pool` field into an enum
-//! (`Sqlite(SqlitePool)` / `Postgres(PgPool)`) chosen by [`Store::open`]'s
-//! caller, and each method would dispatch to a per-backend module with the same
-//! function names. The SQL is written to need few changes: the claim's inner
-//! `SELECT` gains `FOR UPDATE SKIP LOCKED` (what lets many worker processes
-//! share the queue), `BEGIN IMMEDIATE` becomes `BEGIN` with row locks taken by
-//! `SELECT … FOR UPDATE`, `json_each($1)` in the claim becomes `= ANY($1)`, and
-//! JSON columns may become `jsonb`. Row values, `RETURNING`, `ON CONFLICT`
-//! and the text timestamps are common to both.
+//! The same [`Store`] runs on SQLite (a file path, the default) or on
+//! PostgreSQL (a `postgres://` or `postgresql://` URL, see [`Database`]);
+//! callers depend on nothing but its methods. The pool is an enum of the two
+//! native sqlx pools, and each method's body is written **once**: the
+//! `with_pool!` macro expands it for each pool type, so every query runs
+//! through its backend's own driver with the same SQL text, binds and row
+//! reading. Where the dialects differ, the body picks one of two texts with
+//! `DbPool::pick` (a handful of statements: the claim's `FOR UPDATE SKIP
+//! LOCKED`, JSON field access, substring search, the batch `IN` list, locks).
+//!
+//! Why not sqlx's `Any` driver: it converts every value through its own
+//! `AnyValue` (a copy of every trajectory chunk read, no `BLOB`/`BYTEA`
+//! borrow, a type mapping that decodes SQLite's `EXISTS` integers but not
+//! PostgreSQL's `NUMERIC` sums), cannot say `BEGIN IMMEDIATE` per backend, and
+//! would put that conversion on the SQLite path that every single-host user
+//! runs. The enum costs one `match` per call; the SQLite path runs exactly the
+//! statements it ran before (measured with `benches/reads.sh` and
+//! `cargo bench --bench episodes`, see `docs/BENCHMARKS.md`). Why not two
+//! hand-written modules: most statements are the same text, and duplicated
+//! queries drift.
+//!
+//! What is common SQL on both: `$n` placeholders, row values (`(created_at,
+//! id) < ($1, $2)`), `RETURNING`, `ON CONFLICT … DO UPDATE`, `IS NOT DISTINCT
+//! FROM` (SQLite 3.39+), `CAST(SUM(…) AS BIGINT)` (a PostgreSQL `SUM` of
+//! `BIGINT` is `NUMERIC`), text timestamps and JSON as text. Integers are
+//! `BIGINT` in the PostgreSQL schema so one Rust type (`i64`) reads both, and
+//! flags are `0/1` integers on both.
+//!
+//! What differs on PostgreSQL, and why it keeps the invariants above:
+//!
+//! * **Transactions** are `BEGIN` (read committed) instead of `BEGIN
+//!   IMMEDIATE`; a read-then-write transaction locks the rows it reads with
+//!   `SELECT … FOR UPDATE` (the job row before a chunk append or an event
+//!   insert, so their numbers stay gapless and unique).
+//! * **Claims** add `FOR UPDATE SKIP LOCKED` to the inner `SELECT`: many
+//!   worker processes claim concurrently, each skipping rows another claimer
+//!   holds, and none waits.
+//! * **Admissions** (and idempotent enqueues) take a transaction-scoped
+//!   advisory lock, `pg_advisory_xact_lock`, first. Counting usage and then
+//!   inserting is only exact if no other admission runs in between; SQLite's
+//!   write lock gives that for free. The advisory lock serialises admissions
+//!   and nothing else — a `LOCK TABLE jobs IN SHARE ROW EXCLUSIVE MODE` would
+//!   do it too, but would also stall every worker's heartbeat and chunk
+//!   write for the admission's duration; `SERIALIZABLE` would turn
+//!   contention into retries the caller must handle.
+//! * **Ordering** of ids: UUIDv7 ids and `created_at` come from each process's
+//!   clock, generated after the transaction took the same advisory lock
+//!   (`lock_inserts!`), so inserts of listed rows are serialised as on
+//!   SQLite and, within one process, newest first is commit order. Across
+//!   processes rows are ordered by their hosts' clocks (keep them in NTP
+//!   sync; lease expiry compares them too): a host whose clock lags can
+//!   commit a row with a key older than one already committed. A page is
+//!   still exact (keyset on a total order); such a row can appear below a
+//!   cursor already handed out.
+//! * **Waking**: [`Store::notify`] sends `NOTIFY` and [`Store::listen`] gives
+//!   a `LISTEN` stream, so streams and idle workers in other processes wake
+//!   at once (the rows stay the truth; readers poll as a fallback). On
+//!   SQLite there is no such channel and readers in another process poll.
+//! * [`Store::settings`] reports SQLite's pragmas; on PostgreSQL it reports
+//!   what those settings mean there (see [`StoreSettings`]).
 
 /// The `jobs` columns that `jobs::from_row` reads, for `SELECT` and
 /// `RETURNING` lists (a macro so that `concat!` keeps the SQL `&'static str`).
@@ -75,9 +128,37 @@ macro_rules! job_columns {
     };
 }
 
+/// Runs a body once per backend with `$pool` bound to that backend's native
+/// pool: the body is written once and compiled twice (see the module docs).
+macro_rules! with_pool {
+    ($store:expr, $pool:ident => $body:expr) => {
+        match &$store.pool {
+            $crate::store::Pool::Sqlite($pool) => $body,
+            $crate::store::Pool::Postgres($pool) => $body,
+        }
+    };
+}
+
+/// On PostgreSQL, takes the transaction-scoped advisory lock that
+/// serialises admissions and every transaction inserting a listed row (jobs,
+/// scenarios, controllers); nothing on SQLite, whose `BEGIN IMMEDIATE`
+/// already holds the write lock. Taken before the row's id and `created_at`
+/// are generated, it keeps newest first equal to commit order (see "Two
+/// backends").
+macro_rules! lock_inserts {
+    ($pool:expr, $tx:expr) => {
+        if $pool.backend() == $crate::store::Backend::Postgres {
+            sqlx::query("SELECT pg_advisory_xact_lock($1)")
+                .bind($crate::store::ADMISSION_LOCK)
+                .execute(&mut *$tx)
+                .await?;
+        }
+    };
+}
+
 mod admission;
-mod clock;
-mod controllers;
+pub(crate) mod clock;
+pub(crate) mod controllers;
 mod deletion;
 mod error;
 mod events;
@@ -91,12 +172,13 @@ mod scenarios;
 mod stats;
 mod trajectories;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use sqlx::SqlitePool;
 use sqlx::migrate::Migrator;
+use sqlx::postgres::{PgListener, PgPool, PgPoolOptions};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{Row, SqlitePool};
 
 pub use admission::{Admission, Admitted, Quota, QuotaRefusal, QuotaScope, Quotas, Usage};
 pub use controllers::{ControllerRecord, NewController};
@@ -112,8 +194,13 @@ pub use retention::{MAX_DELETE_BYTES, timestamp_before};
 pub use scenarios::ScenarioRecord;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 
-/// The embedded migrations (`migrations/` at build time).
-static MIGRATOR: Migrator = sqlx::migrate!();
+/// The embedded SQLite migrations (`migrations/sqlite/` at build time). They
+/// were in `migrations/` before PostgreSQL came; sqlx records versions and
+/// checksums, not paths, so databases made then open unchanged.
+static SQLITE_MIGRATOR: Migrator = sqlx::migrate!("./migrations/sqlite");
+
+/// The embedded PostgreSQL migrations (`migrations/postgres/`).
+static POSTGRES_MIGRATOR: Migrator = sqlx::migrate!("./migrations/postgres");
 
 /// How long a statement waits for SQLite's write lock before failing.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
@@ -122,28 +209,246 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 /// writer; writers queue on the busy timeout.
 const MAX_CONNECTIONS: u32 = 8;
 
-/// SQLite settings in force, as reported by [`Store::settings`].
+/// Connections of a PostgreSQL pool per process: every process (API or
+/// worker) holds its own pool, so the server's `max_connections` (100 by
+/// default) bounds processes × this.
+const PG_MAX_CONNECTIONS: u32 = 10;
+
+/// The `NOTIFY` channel that wakes other processes (see [`Store::notify`]).
+pub const NOTIFY_CHANNEL: &str = "culdesac_changes";
+
+/// The `pg_advisory_xact_lock` key that serialises admissions and
+/// idempotent enqueues on PostgreSQL ("cds" + "adm" in ASCII).
+pub(crate) const ADMISSION_LOCK: i64 = 0x0000_6364_7361_646d;
+
+/// Which database a store opens: a SQLite file or a PostgreSQL server.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Database {
+    /// A SQLite file, created and migrated on first open.
+    Sqlite(PathBuf),
+    /// A PostgreSQL URL (`postgres://` or `postgresql://`); the database must
+    /// exist, its schema is migrated on first open.
+    Postgres(String),
+}
+
+impl Database {
+    /// Reads `--database`: a `postgres://` or `postgresql://` URL, or else a
+    /// SQLite path.
+    pub fn parse(text: &str) -> Database {
+        let lower = text.get(..13).unwrap_or(text).to_ascii_lowercase();
+        if lower.starts_with("postgres://") || lower.starts_with("postgresql://") {
+            Database::Postgres(text.to_owned())
+        } else {
+            Database::Sqlite(PathBuf::from(text))
+        }
+    }
+
+    /// The backend it names.
+    pub fn backend(&self) -> Backend {
+        match self {
+            Database::Sqlite(_) => Backend::Sqlite,
+            Database::Postgres(_) => Backend::Postgres,
+        }
+    }
+}
+
+impl From<PathBuf> for Database {
+    fn from(path: PathBuf) -> Self {
+        Database::Sqlite(path)
+    }
+}
+
+impl From<&Path> for Database {
+    fn from(path: &Path) -> Self {
+        Database::Sqlite(path.to_owned())
+    }
+}
+
+impl std::str::FromStr for Database {
+    type Err = std::convert::Infallible;
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        Ok(Database::parse(text))
+    }
+}
+
+impl std::fmt::Display for Database {
+    /// The path, or the URL without its password.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Database::Sqlite(path) => write!(f, "{}", path.display()),
+            Database::Postgres(url) => f.write_str(&redact_password(url)),
+        }
+    }
+}
+
+/// `postgres://user:secret@host/db` → `postgres://user:***@host/db`.
+fn redact_password(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else {
+        return url.to_owned();
+    };
+    let Some((userinfo, host)) = rest.split_once('@') else {
+        return url.to_owned();
+    };
+    match userinfo.split_once(':') {
+        Some((user, _)) => format!("{scheme}://{user}:***@{host}"),
+        None => url.to_owned(),
+    }
+}
+
+/// The two storage engines.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// One SQLite file (one host).
+    Sqlite,
+    /// A PostgreSQL server (any number of processes and hosts).
+    Postgres,
+}
+
+/// The settings in force, as reported by [`Store::settings`].
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct StoreSettings {
-    /// `"wal"` once the store is open.
+    /// SQLite: `"wal"` once the store is open. PostgreSQL: `"wal"` too (its
+    /// write-ahead log is always on).
     pub journal_mode: String,
-    /// `"normal"`: WAL makes it durable across process crashes; a power loss
-    /// may lose the last commits but never corrupts the file.
+    /// SQLite: `"normal"`: WAL makes it durable across process crashes; a
+    /// power loss may lose the last commits but never corrupts the file.
+    /// PostgreSQL: its `synchronous_commit` (`"on"` by default).
     pub synchronous: String,
-    /// Foreign keys are enforced.
+    /// Foreign keys are enforced (always, on PostgreSQL).
     pub foreign_keys: bool,
-    /// How long a statement waits for the write lock.
+    /// SQLite: how long a statement waits for the write lock. PostgreSQL:
+    /// its `lock_timeout` (zero: waits without a limit; row locks are held
+    /// only for a transaction's few statements).
     pub busy_timeout: Duration,
 }
+
+/// The pool of one backend.
+#[derive(Clone, Debug)]
+pub(crate) enum Pool {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
+/// What a method body needs of its backend's pool beyond sqlx's `Executor`.
+pub(crate) trait DbPool {
+    /// The sqlx database type.
+    type Db: sqlx::Database;
+
+    /// The backend.
+    fn backend(&self) -> Backend;
+
+    /// One of two statement texts, for where the dialects differ.
+    fn pick(&self, sqlite: &'static str, postgres: &'static str) -> &'static str {
+        match self.backend() {
+            Backend::Sqlite => sqlite,
+            Backend::Postgres => postgres,
+        }
+    }
+
+    /// `FOR UPDATE` on PostgreSQL (lock the row read), nothing on SQLite
+    /// (the transaction already holds the write lock).
+    fn for_update(&self) -> &'static str {
+        self.pick("", " FOR UPDATE")
+    }
+
+    /// Begins a read-then-write transaction: `BEGIN IMMEDIATE` on SQLite,
+    /// `BEGIN` on PostgreSQL (whose callers lock rows as they read them).
+    fn begin_rw(
+        &self,
+    ) -> impl Future<Output = Result<sqlx::Transaction<'static, Self::Db>, sqlx::Error>> + Send;
+}
+
+impl DbPool for SqlitePool {
+    type Db = sqlx::Sqlite;
+    fn backend(&self) -> Backend {
+        Backend::Sqlite
+    }
+    fn begin_rw(
+        &self,
+    ) -> impl Future<Output = Result<sqlx::Transaction<'static, sqlx::Sqlite>, sqlx::Error>> + Send
+    {
+        self.begin_with("BEGIN IMMEDIATE")
+    }
+}
+
+impl DbPool for PgPool {
+    type Db = sqlx::Postgres;
+    fn backend(&self) -> Backend {
+        Backend::Postgres
+    }
+    fn begin_rw(
+        &self,
+    ) -> impl Future<Output = Result<sqlx::Transaction<'static, sqlx::Postgres>, sqlx::Error>> + Send
+    {
+        sqlx::Pool::begin(self)
+    }
+}
+
+/// Reading a column the same way from either backend's rows.
+pub(crate) trait RowExt {
+    /// A `TEXT NOT NULL` column.
+    fn text(&self, column: &str) -> Result<String, StoreError>;
+    /// A nullable `TEXT` column.
+    fn text_opt(&self, column: &str) -> Result<Option<String>, StoreError>;
+    /// An integer column (`INTEGER` / `BIGINT`).
+    fn int(&self, column: &str) -> Result<i64, StoreError>;
+    /// A `BLOB` / `BYTEA` column.
+    fn bytes(&self, column: &str) -> Result<Vec<u8>, StoreError>;
+}
+
+macro_rules! row_ext {
+    ($row:ty) => {
+        impl RowExt for $row {
+            fn text(&self, column: &str) -> Result<String, StoreError> {
+                Ok(self.try_get(column)?)
+            }
+            fn text_opt(&self, column: &str) -> Result<Option<String>, StoreError> {
+                Ok(self.try_get(column)?)
+            }
+            fn int(&self, column: &str) -> Result<i64, StoreError> {
+                Ok(self.try_get(column)?)
+            }
+            fn bytes(&self, column: &str) -> Result<Vec<u8>, StoreError> {
+                Ok(self.try_get(column)?)
+            }
+        }
+    };
+}
+row_ext!(sqlx::sqlite::SqliteRow);
+row_ext!(sqlx::postgres::PgRow);
 
 /// Handle to the database: cheap to clone (it wraps a connection pool), safe to
 /// share between tasks. See the [module docs](self) for its invariants.
 #[derive(Clone, Debug)]
 pub struct Store {
-    pool: SqlitePool,
+    pool: Pool,
+}
+
+/// Notifications from other processes (PostgreSQL `LISTEN`), from
+/// [`Store::listen`].
+pub struct Listener {
+    inner: PgListener,
+}
+
+impl Listener {
+    /// The next notification's payload (what [`Store::notify`] sent). An
+    /// error means the connection dropped: sqlx reconnects on the next call,
+    /// and notifications sent meanwhile are lost (readers poll anyway).
+    pub async fn recv(&mut self) -> Result<String, StoreError> {
+        Ok(self.inner.recv().await?.payload().to_owned())
+    }
 }
 
 impl Store {
+    /// Opens the database `database` names (see [`Store::open`] and
+    /// [`Store::open_postgres`]).
+    pub async fn connect(database: &Database) -> Result<Store, StoreError> {
+        match database {
+            Database::Sqlite(path) => Store::open(path).await,
+            Database::Postgres(url) => Store::open_postgres(url).await,
+        }
+    }
+
     /// Opens (creating it if missing) the SQLite file at `path`, sets WAL mode,
     /// `synchronous = NORMAL`, foreign keys and the busy timeout on every
     /// connection, and applies the embedded migrations. Re-opening an
@@ -164,51 +469,122 @@ impl Store {
             .max_connections(MAX_CONNECTIONS)
             .connect_with(options)
             .await?;
-        MIGRATOR.run(&pool).await?;
-        Ok(Store { pool })
+        SQLITE_MIGRATOR.run(&pool).await?;
+        Ok(Store {
+            pool: Pool::Sqlite(pool),
+        })
+    }
+
+    /// Connects to the PostgreSQL database at `url` and applies the embedded
+    /// migrations. Any number of processes may open the same database at
+    /// once: sqlx's migrator takes an advisory lock, so concurrent first
+    /// opens apply the schema once.
+    pub async fn open_postgres(url: &str) -> Result<Store, StoreError> {
+        let pool = PgPoolOptions::new()
+            .max_connections(PG_MAX_CONNECTIONS)
+            .acquire_timeout(BUSY_TIMEOUT)
+            .connect(url)
+            .await?;
+        POSTGRES_MIGRATOR.run(&pool).await?;
+        Ok(Store {
+            pool: Pool::Postgres(pool),
+        })
+    }
+
+    /// The backend this store runs on.
+    pub fn backend(&self) -> Backend {
+        with_pool!(self, pool => pool.backend())
     }
 
     /// Checks that the database answers (for `/readyz`).
     pub async fn ping(&self) -> Result<(), StoreError> {
-        sqlx::query("SELECT 1").execute(&self.pool).await?;
+        with_pool!(self, pool => sqlx::query("SELECT 1").execute(pool).await.map(drop)?);
         Ok(())
     }
 
-    /// The connection settings as SQLite reports them, for diagnostics and
-    /// tests (journal mode is a property of the file, the rest of each
-    /// connection; all are read on one pooled connection).
-    pub async fn settings(&self) -> Result<StoreSettings, StoreError> {
-        let mut conn = self.pool.acquire().await?;
-        let journal_mode: String = sqlx::query_scalar("PRAGMA journal_mode")
-            .fetch_one(&mut *conn)
-            .await?;
-        let synchronous: i64 = sqlx::query_scalar("PRAGMA synchronous")
-            .fetch_one(&mut *conn)
-            .await?;
-        let foreign_keys: bool = sqlx::query_scalar("PRAGMA foreign_keys")
-            .fetch_one(&mut *conn)
-            .await?;
-        let busy_timeout_ms: i64 = sqlx::query_scalar("PRAGMA busy_timeout")
-            .fetch_one(&mut *conn)
-            .await?;
-        let synchronous = match synchronous {
-            0 => "off",
-            1 => "normal",
-            2 => "full",
-            3 => "extra",
-            _ => "unknown",
+    /// Wakes the other processes on this database (PostgreSQL `NOTIFY` on
+    /// [`NOTIFY_CHANNEL`] with `payload`); nothing on SQLite, whose readers in
+    /// other processes poll. Delivery is best effort: the rows are the truth.
+    pub async fn notify(&self, payload: &str) -> Result<(), StoreError> {
+        if let Pool::Postgres(pool) = &self.pool {
+            sqlx::query("SELECT pg_notify($1, $2)")
+                .bind(NOTIFY_CHANNEL)
+                .bind(payload)
+                .execute(pool)
+                .await?;
+        }
+        Ok(())
+    }
+
+    /// A stream of other processes' [`Store::notify`] payloads (PostgreSQL
+    /// `LISTEN` on its own connection); `None` on SQLite.
+    pub async fn listen(&self) -> Result<Option<Listener>, StoreError> {
+        let Pool::Postgres(pool) = &self.pool else {
+            return Ok(None);
         };
-        Ok(StoreSettings {
-            journal_mode: journal_mode.to_ascii_lowercase(),
-            synchronous: synchronous.to_owned(),
-            foreign_keys,
-            busy_timeout: Duration::from_millis(u64::try_from(busy_timeout_ms).unwrap_or(0)),
-        })
+        let mut inner = PgListener::connect_with(pool).await?;
+        inner.listen(NOTIFY_CHANNEL).await?;
+        Ok(Some(Listener { inner }))
+    }
+
+    /// The connection settings as the database reports them, for diagnostics
+    /// and tests (on SQLite journal mode is a property of the file, the rest
+    /// of each connection; all are read on one pooled connection).
+    pub async fn settings(&self) -> Result<StoreSettings, StoreError> {
+        match &self.pool {
+            Pool::Sqlite(pool) => sqlite_settings(pool).await,
+            Pool::Postgres(pool) => {
+                let mut conn = pool.acquire().await?;
+                let synchronous: String = sqlx::query_scalar("SHOW synchronous_commit")
+                    .fetch_one(&mut *conn)
+                    .await?;
+                let lock_timeout_ms: String = sqlx::query_scalar(
+                    "SELECT setting FROM pg_settings WHERE name = 'lock_timeout'",
+                )
+                .fetch_one(&mut *conn)
+                .await?;
+                Ok(StoreSettings {
+                    journal_mode: "wal".to_owned(),
+                    synchronous,
+                    foreign_keys: true,
+                    busy_timeout: Duration::from_millis(lock_timeout_ms.parse().unwrap_or(0)),
+                })
+            }
+        }
     }
 
     /// Closes the pool, waiting for connections in use to be returned
     /// (graceful shutdown). Clones of this store stop working too.
     pub async fn close(&self) {
-        self.pool.close().await;
+        with_pool!(self, pool => pool.close().await);
     }
+}
+
+async fn sqlite_settings(pool: &SqlitePool) -> Result<StoreSettings, StoreError> {
+    let mut conn = pool.acquire().await?;
+    let journal_mode: String = sqlx::query_scalar("PRAGMA journal_mode")
+        .fetch_one(&mut *conn)
+        .await?;
+    let synchronous: i64 = sqlx::query_scalar("PRAGMA synchronous")
+        .fetch_one(&mut *conn)
+        .await?;
+    let foreign_keys: bool = sqlx::query_scalar("PRAGMA foreign_keys")
+        .fetch_one(&mut *conn)
+        .await?;
+    let busy_timeout_ms: i64 = sqlx::query_scalar("PRAGMA busy_timeout")
+        .fetch_one(&mut *conn)
+        .await?;
+    let synchronous = match synchronous {
+        0 => "off",
+        1 => "normal",
+        2 => "full",
+        3 => "extra",
+        _ => "unknown",
+    };
+    Ok(StoreSettings {
+        journal_mode: journal_mode.to_ascii_lowercase(),
+        synchronous: synchronous.to_owned(),
+        foreign_keys,
+        busy_timeout: Duration::from_millis(u64::try_from(busy_timeout_ms).unwrap_or(0)),
+    })
 }

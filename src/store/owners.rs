@@ -25,12 +25,12 @@ pub enum Sees<'a> {
 }
 
 impl Sees<'_> {
-    /// `1` when every row is seen (bound to the `$1 = 1 OR owner IS $2` of list queries).
+    /// `true` when every row is seen (bound to the `$1 OR owner IS NOT DISTINCT FROM $2` of list queries).
     pub(crate) fn all(self) -> bool {
         matches!(self, Sees::Everything)
     }
 
-    /// The principal whose rows are seen (the `$2` of that condition; SQLite's `IS` is null-safe equality, so `NULL` selects the rows made without a key).
+    /// The principal whose rows are seen (the `$2` of that condition; `IS NOT DISTINCT FROM` is null-safe equality on both backends, so `NULL` selects the rows made without a key).
     pub(crate) fn owner(self) -> Option<String> {
         match self {
             Sees::Everything => None,

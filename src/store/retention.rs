@@ -8,7 +8,8 @@
 //! controller outlives the job (`jobs.controller_id` points from the job to
 //! the controller, so deleting the job leaves the controller as it is).
 //!
-//! Each call deletes one batch in one `BEGIN IMMEDIATE` transaction, so a job
+//! Each call deletes one batch in one transaction (`BEGIN IMMEDIATE` on
+//! SQLite), so a job
 //! is gone whole or not at all — a reader never sees a completed episode with
 //! part of its trajectory. The candidates are chosen by a read before the
 //! write lock is taken, and the `DELETE` checks them again (terminal, and
@@ -16,13 +17,13 @@
 //! in page reads, and the write lock is held meanwhile, so a batch also
 //! stops at [`MAX_DELETE_BYTES`] of trajectory (a single job larger than
 //! that is deleted alone). SQLite reuses the freed pages; the file itself
-//! shrinks only with an offline `VACUUM`.
+//! shrinks only with an offline `VACUUM` (PostgreSQL's autovacuum reclaims
+//! the rows for reuse the same way).
 
 use std::time::Duration;
 
-use sqlx::Row;
-
-use super::{Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, RowExt, Store, StoreError, clock};
 
 /// Trajectory bytes one [`Store::delete_finished_before`] batch deletes at
 /// most, unless its first job alone has more.
@@ -52,6 +53,7 @@ impl Store {
         cutoff: &str,
         batch: u32,
     ) -> Result<Vec<String>, StoreError> {
+        with_pool!(self, pool => {
         let rows = sqlx::query(
             "SELECT j.id, COALESCE(t.byte_count, 0) AS bytes
              FROM jobs j LEFT JOIN trajectories t ON t.job_id = j.id
@@ -61,34 +63,40 @@ impl Store {
         )
         .bind(cutoff)
         .bind(i64::from(batch.max(1)))
-        .fetch_all(&self.pool)
+        .fetch_all(pool)
         .await?;
         let mut ids = Vec::with_capacity(rows.len());
         let mut bytes = 0i64;
         for row in &rows {
-            let size: i64 = row.try_get("bytes")?;
+            let size = row.int("bytes")?;
             if !ids.is_empty() && bytes.saturating_add(size) > MAX_DELETE_BYTES {
                 break;
             }
             bytes = bytes.saturating_add(size);
-            ids.push(row.try_get::<String, _>("id")?);
+            ids.push(row.text("id")?);
         }
         if ids.is_empty() {
             return Ok(ids);
         }
+        // The batch is bound as one JSON array of ids on both backends.
         let ids_json = serde_json::Value::from(ids).to_string();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let deleted: Vec<String> = sqlx::query_scalar(
+        let mut tx = begin_write(pool, "delete_finished_before").await?;
+        let deleted: Vec<String> = sqlx::query_scalar(pool.pick(
             "DELETE FROM jobs
              WHERE id IN (SELECT value FROM json_each($1))
                AND status IN ('completed', 'failed', 'cancelled') AND finished_at < $2
              RETURNING id",
-        )
+            "DELETE FROM jobs
+             WHERE id IN (SELECT jsonb_array_elements_text($1::jsonb))
+               AND status IN ('completed', 'failed', 'cancelled') AND finished_at < $2
+             RETURNING id",
+        ))
         .bind(&ids_json)
         .bind(cutoff)
         .fetch_all(&mut *tx)
         .await?;
         tx.commit().await?;
         Ok(deleted)
+        })
     }
 }

@@ -5,11 +5,10 @@
 //! into its listing).
 
 use serde_json::Value;
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
 
 use super::page::Keyset;
-use super::{Owner, Page, PageRequest, Sees, Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, Owner, Page, PageRequest, RowExt, Sees, Store, StoreError, clock};
 
 /// A stored scenario.
 #[derive(Clone, Debug, PartialEq)]
@@ -26,16 +25,16 @@ pub struct ScenarioRecord {
     pub owner: Owner,
 }
 
-fn from_row(row: &SqliteRow) -> Result<ScenarioRecord, StoreError> {
-    let document: String = row.try_get("document")?;
+fn from_row(row: &impl RowExt) -> Result<ScenarioRecord, StoreError> {
+    let document = row.text("document")?;
     Ok(ScenarioRecord {
-        id: row.try_get("id")?,
-        name: row.try_get("name")?,
+        id: row.text("id")?,
+        name: row.text_opt("name")?,
         document: clock::parse_json("scenarios.document", &document)?,
-        created_at: row.try_get("created_at")?,
+        created_at: row.text("created_at")?,
         owner: Owner {
-            name: row.try_get("owner")?,
-            key_id: row.try_get("owner_key")?,
+            name: row.text_opt("owner")?,
+            key_id: row.text_opt("owner_key")?,
         },
     })
 }
@@ -50,7 +49,9 @@ impl Store {
         name: Option<&str>,
         document: &Value,
     ) -> Result<ScenarioRecord, StoreError> {
-        let mut tx = self.begin_write("insert_scenario").await?;
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "insert_scenario").await?;
+        lock_inserts!(pool, tx);
         let (id, created_at) = clock::new_row();
         let row = sqlx::query(
             "INSERT INTO scenarios (id, name, document, created_at, owner, owner_key)
@@ -68,6 +69,7 @@ impl Store {
         let record = from_row(&row)?;
         tx.commit().await?;
         Ok(record)
+        })
     }
 
     /// Stores several scenario documents in one transaction (all or none),
@@ -77,7 +79,9 @@ impl Store {
         owner: &Owner,
         scenarios: &[(Option<String>, Value)],
     ) -> Result<Vec<ScenarioRecord>, StoreError> {
-        let mut tx = self.begin_write("insert_scenarios").await?;
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "insert_scenarios").await?;
+        lock_inserts!(pool, tx);
         let mut now = None;
         let mut records = Vec::with_capacity(scenarios.len());
         for (name, document) in scenarios {
@@ -101,17 +105,20 @@ impl Store {
         }
         tx.commit().await?;
         Ok(records)
+        })
     }
 
     /// The scenario with this id, if stored.
     pub async fn get_scenario(&self, id: &str) -> Result<Option<ScenarioRecord>, StoreError> {
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM scenarios WHERE id = $1"
-        )))
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?;
-        row.as_ref().map(from_row).transpose()
+        with_pool!(self, pool => {
+            let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "SELECT {COLUMNS} FROM scenarios WHERE id = $1"
+            )))
+            .bind(id)
+            .fetch_optional(pool)
+            .await?;
+            row.as_ref().map(from_row).transpose()
+        })
     }
 
     /// Stored scenarios that `sees` includes, newest first.
@@ -121,34 +128,38 @@ impl Store {
         page: &PageRequest,
     ) -> Result<Page<ScenarioRecord>, StoreError> {
         let keyset = Keyset::from_request(page)?;
-        let rows = match &keyset.after {
-            None => {
-                sqlx::query(sqlx::AssertSqlSafe(format!(
-                    "SELECT {COLUMNS} FROM scenarios WHERE ($1 = 1 OR owner IS $2)
-                     ORDER BY created_at DESC, id DESC LIMIT $3"
-                )))
-                .bind(sees.all())
-                .bind(sees.owner())
-                .bind(keyset.fetch_limit())
-                .fetch_all(&self.pool)
-                .await?
-            }
-            Some((created_at, id)) => {
-                sqlx::query(sqlx::AssertSqlSafe(format!(
-                    "SELECT {COLUMNS} FROM scenarios WHERE ($1 = 1 OR owner IS $2)
-                     AND (created_at, id) < ($3, $4)
-                     ORDER BY created_at DESC, id DESC LIMIT $5"
-                )))
-                .bind(sees.all())
-                .bind(sees.owner())
-                .bind(created_at)
-                .bind(id)
-                .bind(keyset.fetch_limit())
-                .fetch_all(&self.pool)
-                .await?
-            }
-        };
-        let items = rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?;
+        let items = with_pool!(self, pool => {
+            let rows = match &keyset.after {
+                None => {
+                    sqlx::query(sqlx::AssertSqlSafe(format!(
+                        "SELECT {COLUMNS} FROM scenarios
+                         WHERE ($1 OR owner IS NOT DISTINCT FROM $2)
+                         ORDER BY created_at DESC, id DESC LIMIT $3"
+                    )))
+                    .bind(sees.all())
+                    .bind(sees.owner())
+                    .bind(keyset.fetch_limit())
+                    .fetch_all(pool)
+                    .await?
+                }
+                Some((created_at, id)) => {
+                    sqlx::query(sqlx::AssertSqlSafe(format!(
+                        "SELECT {COLUMNS} FROM scenarios
+                         WHERE ($1 OR owner IS NOT DISTINCT FROM $2)
+                         AND (created_at, id) < ($3, $4)
+                         ORDER BY created_at DESC, id DESC LIMIT $5"
+                    )))
+                    .bind(sees.all())
+                    .bind(sees.owner())
+                    .bind(created_at)
+                    .bind(id)
+                    .bind(keyset.fetch_limit())
+                    .fetch_all(pool)
+                    .await?
+                }
+            };
+            rows.iter().map(from_row).collect::<Result<Vec<_>, _>>()?
+        });
         Ok(keyset.finish(items, |s| (&s.created_at, &s.id)))
     }
 }

@@ -10,20 +10,21 @@
 
 use std::time::Instant;
 
-use sqlx::{Sqlite, Transaction};
+use sqlx::Transaction;
 
 use super::jobs::{JobKind, JobStatus};
-use super::{Store, StoreError};
+use super::{DbPool, Store, StoreError};
 
 impl Store {
     /// Jobs by kind and status: every kind × status pair, in
     /// [`JobKind::ALL`] × [`JobStatus::ALL`] order, 0 where there are no
     /// rows. Rows of a kind or status this build does not know are left out.
     pub async fn job_counts(&self) -> Result<Vec<(JobKind, JobStatus, u64)>, StoreError> {
-        let rows: Vec<(String, String, i64)> =
+        let rows: Vec<(String, String, i64)> = with_pool!(self, pool => {
             sqlx::query_as("SELECT kind, status, COUNT(*) FROM jobs GROUP BY kind, status")
-                .fetch_all(&self.pool)
-                .await?;
+                .fetch_all(pool)
+                .await?
+        });
         let mut counts: Vec<(JobKind, JobStatus, u64)> = JobKind::ALL
             .into_iter()
             .flat_map(|k| JobStatus::ALL.into_iter().map(move |s| (k, s, 0)))
@@ -43,17 +44,18 @@ impl Store {
         }
         Ok(counts)
     }
+}
 
-    /// Begins a `BEGIN IMMEDIATE` transaction, recording how long it waited
-    /// for a connection and the write lock under `what` (the operation:
-    /// `enqueue`, `claim`, …).
-    pub(super) async fn begin_write(
-        &self,
-        what: &'static str,
-    ) -> Result<Transaction<'static, Sqlite>, sqlx::Error> {
-        let start = Instant::now();
-        let tx = self.pool.begin_with("BEGIN IMMEDIATE").await;
-        crate::metrics::db_wait(what, start.elapsed());
-        tx
-    }
+/// Begins a read-then-write transaction (`BEGIN IMMEDIATE` on SQLite, `BEGIN`
+/// on PostgreSQL, see [`DbPool::begin_rw`]), recording how long it waited for
+/// a connection and (on SQLite) the write lock under `what` (the operation:
+/// `enqueue`, `claim`, …).
+pub(super) async fn begin_write<P: DbPool>(
+    pool: &P,
+    what: &'static str,
+) -> Result<Transaction<'static, P::Db>, sqlx::Error> {
+    let start = Instant::now();
+    let tx = pool.begin_rw().await;
+    crate::metrics::db_wait(what, start.elapsed());
+    tx
 }

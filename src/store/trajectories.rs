@@ -19,10 +19,9 @@
 //! carry the next number, so a reader that asks for everything from the last
 //! number it saw plus one never misses a chunk that landed late.
 
-use sqlx::Row;
-
 use super::lease::LeaseToken;
-use super::{Store, StoreError, clock};
+use super::stats::begin_write;
+use super::{DbPool, RowExt, Store, StoreError, clock};
 
 /// The most chunks one [`Store::trajectory_chunks`] call returns.
 pub const MAX_CHUNKS_PER_READ: u32 = 1024;
@@ -74,10 +73,15 @@ impl Store {
         bytes: &[u8],
     ) -> Result<bool, StoreError> {
         let now = clock::now();
-        let mut tx = self.begin_write("append_trajectory_chunk").await?;
-        let held: Option<i64> = sqlx::query_scalar(
+        with_pool!(self, pool => {
+        let mut tx = begin_write(pool, "append_trajectory_chunk").await?;
+        // On PostgreSQL the job row is locked until commit, so chunk numbers
+        // of one attempt stay gapless whoever appends.
+        let held: Option<i64> = sqlx::query_scalar(pool.pick(
             "SELECT attempts FROM jobs WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-        )
+            "SELECT attempts FROM jobs WHERE id = $1 AND lease_token = $2 AND status = 'running'
+             FOR UPDATE",
+        ))
         .bind(job_id)
         .bind(token.as_str())
         .fetch_optional(&mut *tx)
@@ -133,6 +137,7 @@ impl Store {
         .await?;
         tx.commit().await?;
         Ok(true)
+        })
     }
 
     /// Up to `limit` (clamped to `1..=MAX_CHUNKS_PER_READ`) chunks of the job's
@@ -144,6 +149,7 @@ impl Store {
         from_seq: i64,
         limit: u32,
     ) -> Result<Vec<Chunk>, StoreError> {
+        with_pool!(self, pool => {
         let rows = sqlx::query(
             "SELECT c.attempt, c.seq, c.sample_count, c.bytes
              FROM trajectory_chunks c JOIN jobs j ON j.id = c.job_id AND c.attempt = j.attempts
@@ -153,21 +159,22 @@ impl Store {
         .bind(job_id)
         .bind(from_seq)
         .bind(i64::from(limit.clamp(1, MAX_CHUNKS_PER_READ)))
-        .fetch_all(&self.pool)
+        .fetch_all(pool)
         .await?;
         rows.iter()
             .map(|row| {
                 Ok(Chunk {
-                    attempt: to_u32(row.try_get("attempt")?, "trajectory_chunks.attempt")?,
-                    seq: row.try_get("seq")?,
+                    attempt: to_u32(row.int("attempt")?, "trajectory_chunks.attempt")?,
+                    seq: row.int("seq")?,
                     sample_count: to_u32(
-                        row.try_get("sample_count")?,
+                        row.int("sample_count")?,
                         "trajectory_chunks.sample_count",
                     )?,
-                    bytes: row.try_get("bytes")?,
+                    bytes: row.bytes("bytes")?,
                 })
             })
             .collect()
+        })
     }
 
     /// Totals of the job's latest attempt's trajectory, `None` before its
@@ -176,23 +183,25 @@ impl Store {
         &self,
         job_id: &str,
     ) -> Result<Option<TrajectorySummary>, StoreError> {
+        with_pool!(self, pool => {
         let row = sqlx::query(
             "SELECT t.attempt, t.chunk_count, t.sample_count, t.byte_count, t.updated_at
              FROM trajectories t JOIN jobs j ON j.id = t.job_id AND t.attempt = j.attempts
              WHERE t.job_id = $1",
         )
         .bind(job_id)
-        .fetch_optional(&self.pool)
+        .fetch_optional(pool)
         .await?;
         row.map(|row| {
             Ok(TrajectorySummary {
-                attempt: to_u32(row.try_get("attempt")?, "trajectories.attempt")?,
-                chunk_count: row.try_get("chunk_count")?,
-                sample_count: row.try_get("sample_count")?,
-                byte_count: row.try_get("byte_count")?,
-                updated_at: row.try_get("updated_at")?,
+                attempt: to_u32(row.int("attempt")?, "trajectories.attempt")?,
+                chunk_count: row.int("chunk_count")?,
+                sample_count: row.int("sample_count")?,
+                byte_count: row.int("byte_count")?,
+                updated_at: row.text("updated_at")?,
             })
         })
         .transpose()
+        })
     }
 }

@@ -1,12 +1,13 @@
+//! Many requests at once, on a SQLite file and on PostgreSQL (each test body
+//! takes the app; the `sqlite_`/`postgres_` wrappers start it).
+
 use std::collections::HashSet;
 
 use serde_json::json;
 
 use crate::helpers::*;
 
-#[tokio::test]
-async fn many_episodes_submitted_at_once_all_complete_and_none_is_lost() {
-    let app = spawn_app().await;
+async fn many_episodes_submitted_at_once_all_complete_and_none_is_lost(app: TestApp) {
     let submissions = (0..40).map(|seed| {
         let app = &app;
         async move {
@@ -32,14 +33,15 @@ async fn many_episodes_submitted_at_once_all_complete_and_none_is_lost() {
     app.stop().await;
 }
 
-#[tokio::test]
-async fn a_full_episode_queue_answers_503_with_retry_after_and_only_when_full() {
-    let app = spawn_app_with(culdesac::config::Limits {
+fn no_workers_five_places() -> culdesac::config::Limits {
+    culdesac::config::Limits {
         episode_workers: 0,
         episode_queue: 5,
         ..test_limits()
-    })
-    .await;
+    }
+}
+
+async fn a_full_episode_queue_answers_503_with_retry_after_and_only_when_full(app: TestApp) {
     let submissions = (0..12).map(|seed| {
         let app = &app;
         async move {
@@ -76,4 +78,31 @@ async fn a_full_episode_queue_answers_503_with_retry_after_and_only_when_full() 
         .await;
     assert_eq!(r.status(), 202);
     app.stop().await;
+}
+
+#[tokio::test]
+async fn sqlite_many_episodes_submitted_at_once_all_complete_and_none_is_lost() {
+    many_episodes_submitted_at_once_all_complete_and_none_is_lost(spawn_app().await).await;
+}
+
+#[tokio::test]
+async fn postgres_many_episodes_submitted_at_once_all_complete_and_none_is_lost() {
+    let name = "postgres_many_episodes_submitted_at_once_all_complete_and_none_is_lost";
+    if let Some(app) = spawn_app_on_postgres(name, test_limits()).await {
+        many_episodes_submitted_at_once_all_complete_and_none_is_lost(app).await;
+    }
+}
+
+#[tokio::test]
+async fn sqlite_a_full_episode_queue_answers_503_with_retry_after_and_only_when_full() {
+    let app = spawn_app_with(no_workers_five_places()).await;
+    a_full_episode_queue_answers_503_with_retry_after_and_only_when_full(app).await;
+}
+
+#[tokio::test]
+async fn postgres_a_full_episode_queue_answers_503_with_retry_after_and_only_when_full() {
+    let name = "postgres_a_full_episode_queue_answers_503_with_retry_after_and_only_when_full";
+    if let Some(app) = spawn_app_on_postgres(name, no_workers_five_places()).await {
+        a_full_episode_queue_answers_503_with_retry_after_and_only_when_full(app).await;
+    }
 }

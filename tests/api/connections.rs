@@ -437,7 +437,7 @@ async fn a_bad_cors_origin_stops_the_start() {
     let dir = tempfile::tempdir().unwrap();
     let started = culdesac::app::Service::start(culdesac::config::ServiceConfig {
         listen: "127.0.0.1:0".parse().unwrap(),
-        database: dir.path().join("culdesac.db"),
+        database: dir.path().join("culdesac.db").into(),
         limits: test_limits(),
         metrics_listen: None,
         http: HttpConfig {

@@ -9,12 +9,14 @@ use futures::StreamExt;
 use serde_json::{Value, json};
 use tempfile::TempDir;
 
-/// A running service on a free port, with its own database file.
+/// A running service on a free port, with its own database file (or its
+/// own PostgreSQL database, dropped with it).
 pub struct TestApp {
     pub base: String,
     pub client: reqwest::Client,
     service: Option<Service>,
     _dir: TempDir,
+    _pg: Option<crate::pg::PgDatabase>,
 }
 
 /// Limits for tests: small pools, a short lease.
@@ -40,7 +42,7 @@ pub async fn spawn_app_with_http(limits: Limits, http: HttpConfig) -> TestApp {
     let dir = tempfile::tempdir().expect("temporary directory");
     let config = ServiceConfig {
         listen: "127.0.0.1:0".parse().unwrap(),
-        database: dir.path().join("culdesac.db"),
+        database: dir.path().join("culdesac.db").into(),
         limits,
         metrics_listen: None,
         http,
@@ -51,7 +53,30 @@ pub async fn spawn_app_with_http(limits: Limits, http: HttpConfig) -> TestApp {
         client: reqwest::Client::new(),
         service: Some(service),
         _dir: dir,
+        _pg: None,
     }
+}
+
+/// A running service on a fresh PostgreSQL database; `None` (after a loud
+/// message) when PostgreSQL is absent and not required.
+pub async fn spawn_app_on_postgres(test: &str, limits: Limits) -> Option<TestApp> {
+    let pg = crate::pg::PgDatabase::create(test).await?;
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let config = ServiceConfig {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        database: culdesac::store::Database::Postgres(pg.url.clone()),
+        limits,
+        metrics_listen: None,
+        http: HttpConfig::default(),
+    };
+    let service = Service::start(config).await.expect("service starts");
+    Some(TestApp {
+        base: format!("http://{}", service.addr()),
+        client: reqwest::Client::new(),
+        service: Some(service),
+        _dir: dir,
+        _pg: Some(pg),
+    })
 }
 
 impl TestApp {

@@ -1,8 +1,11 @@
 //! The HTTP service, end to end: each test starts the real app on port 0
-//! with a fresh SQLite file and talks to it over real sockets; the restart
-//! tests run the built binary and kill it.
+//! with a fresh SQLite file (or a fresh PostgreSQL database, `postgres`
+//! and `processes`) and talks to it over real sockets; the restart and
+//! multi-process tests run the built binary and kill it.
 
 mod helpers;
+#[path = "../support/postgres.rs"]
+mod pg;
 
 mod access;
 mod caching;
@@ -18,6 +21,7 @@ mod import;
 mod metrics;
 mod openapi;
 mod paging;
+mod processes;
 mod restart;
 mod scenarios;
 mod servers;

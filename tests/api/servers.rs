@@ -21,7 +21,7 @@ impl Server {
     pub async fn start(database: &Path, limits: Limits) -> Server {
         let service = Service::start(ServiceConfig {
             listen: "127.0.0.1:0".parse().unwrap(),
-            database: database.to_owned(),
+            database: database.to_owned().into(),
             limits,
             metrics_listen: None,
             http: Default::default(),
