@@ -96,9 +96,9 @@ fn an_unknown_builtin_and_a_missing_file_are_clear_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read"));
 }
 
-fn tune(dir: &Path, name: &str, generations: &str, extra: &[&str]) -> serde_json::Value {
-    let out_file = dir.join(name);
-    let mut args = vec![
+/// The small tuning run the tests below share, writing its controller to `out`.
+fn tune_args<'a>(out: &'a str, generations: &'a str) -> Vec<&'a str> {
+    vec![
         "tune",
         "--builtin",
         "u,corner",
@@ -113,8 +113,13 @@ fn tune(dir: &Path, name: &str, generations: &str, extra: &[&str]) -> serde_json
         "--max-steps",
         "4000",
         "--out",
-        out_file.to_str().unwrap(),
-    ];
+        out,
+    ]
+}
+
+fn tune(dir: &Path, name: &str, generations: &str, extra: &[&str]) -> serde_json::Value {
+    let out_file = dir.join(name);
+    let mut args = tune_args(out_file.to_str().unwrap(), generations);
     args.extend_from_slice(extra);
     stdout_json(&culdesac(&args));
     serde_json::from_str(&std::fs::read_to_string(out_file).unwrap()).unwrap()
@@ -227,25 +232,8 @@ fn tune_refuses_to_resume_a_state_saved_with_other_scenarios_or_settings() {
         ),
         ("--seed", "10", "seed: saved 9, given 10"),
     ] {
-        let mut args = vec![
-            "tune",
-            "--builtin",
-            "u,corner",
-            "--population",
-            "6",
-            "--generations",
-            "2",
-            "--seed",
-            "9",
-            "--episode-seeds",
-            "1",
-            "--max-steps",
-            "4000",
-            "--out",
-            out,
-            "--resume",
-            state,
-        ];
+        let mut args = tune_args(out, "2");
+        args.extend(["--resume", state]);
         let at = args.iter().position(|a| *a == flag).unwrap();
         args[at + 1] = value;
         let result = culdesac(&args);

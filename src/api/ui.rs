@@ -57,6 +57,7 @@ const ASSETS: &[Asset] = &[
     asset!("plots.js", JS),
     asset!("editor.js", JS),
     asset!("new.js", JS),
+    asset!("forms.js", JS),
     asset!("tuning.js", JS),
     asset!("comparisons.js", JS),
     asset!("favicon.svg", "image/svg+xml"),

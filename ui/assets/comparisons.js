@@ -5,19 +5,9 @@
 
 import { getJson, request, ApiError, notice, describe } from './api.js';
 import { navigate } from './app.js';
-import { showFieldErrors, fillScenarios } from './tuning.js';
+import { FINISHED, cell, short, showFieldErrors, fillScenarios } from './forms.js';
 
 const $ = (id) => document.getElementById(id);
-const FINISHED = new Set(['completed', 'failed', 'cancelled']);
-const short = (id) => `${id.slice(0, 8)}…${id.slice(-4)}`;
-
-function cell(row, text, className) {
-  const td = document.createElement('td');
-  if (className) td.className = className;
-  if (text instanceof Node) td.append(text); else td.textContent = text;
-  row.append(td);
-  return td;
-}
 
 export function showComparisonList() {
   const abort = new AbortController();

@@ -3,75 +3,14 @@
 // generation on a chart and in a table; cancel; once completed, the tuned controller's
 // parameters beside the defaults and a link to run it).
 
-import { getJson, request, sse, ApiError, notice, describe, fieldFor } from './api.js';
+import { getJson, request, sse, ApiError, notice, describe } from './api.js';
+import { FINISHED, cell, link, short, showFieldErrors, fillScenarios } from './forms.js';
 import { navigate } from './app.js';
 import { PALETTE } from './world.js';
 
 const $ = (id) => document.getElementById(id);
-const FINISHED = new Set(['completed', 'failed', 'cancelled']);
 const num = (v) => (v === '' || v == null ? undefined : Number(v));
-
-function cell(row, text, className) {
-  const td = document.createElement('td');
-  if (className) td.className = className;
-  if (text instanceof Node) td.append(text); else td.textContent = text;
-  row.append(td);
-  return td;
-}
-
-function link(href, text, label) {
-  const a = document.createElement('a');
-  a.href = href; a.textContent = text;
-  if (label) a.setAttribute('aria-label', label);
-  return a;
-}
-
-const short = (id) => `${id.slice(0, 8)}…${id.slice(-4)}`;
 const f3 = (v) => (v == null ? '—' : Number(v).toFixed(3));
-
-/** Shows a problem's errors at the form's fields (data-pointer), the rest in `box`. */
-export function showFieldErrors(form, box, problem) {
-  for (const el of form.querySelectorAll('.field-error')) el.remove();
-  for (const el of form.querySelectorAll('[aria-invalid]')) { el.removeAttribute('aria-invalid'); el.removeAttribute('aria-errormessage'); }
-  box.hidden = true; box.replaceChildren();
-  if (!problem) return;
-  const errors = problem.errors?.length ? problem.errors : [{ pointer: null, detail: problem.detail || problem.title || 'Not accepted' }];
-  const inputs = [...form.querySelectorAll('[data-pointer]')];
-  const rest = [];
-  let first = null;
-  errors.forEach((e, n) => {
-    const target = fieldFor(inputs, e.pointer);
-    if (!target) { rest.push(e); return; }
-    const msg = document.createElement('span');
-    msg.className = 'field-error'; msg.id = `${form.id}-error-${n}`; msg.textContent = e.detail;
-    target.setAttribute('aria-invalid', 'true'); target.setAttribute('aria-errormessage', msg.id);
-    target.insertAdjacentElement('afterend', msg);
-    first ??= target;
-  });
-  if (rest.length) {
-    const ul = document.createElement('ul');
-    for (const e of rest) { const li = document.createElement('li'); li.textContent = e.pointer ? `${e.pointer}: ${e.detail}` : e.detail; ul.append(li); }
-    box.replaceChildren(ul); box.hidden = false;
-  }
-  (first || box).focus?.();
-}
-
-/** Fills a `<select multiple>` with the built-in and stored scenarios. */
-export async function fillScenarios(select, signal, chosen = ['u']) {
-  const items = [];
-  let cursor = null;
-  for (let i = 0; i < 10; i += 1) {
-    const page = await getJson(`/v1/scenarios?limit=100${cursor ? `&cursor=${encodeURIComponent(cursor)}` : ''}`, { signal });
-    items.push(...page.items); cursor = page.next_cursor;
-    if (!cursor) break;
-  }
-  select.replaceChildren(...items.map((s) => {
-    const o = document.createElement('option');
-    o.value = s.id; o.textContent = s.source === 'builtin' ? s.id : `${s.name || '(unnamed)'} · ${s.id.slice(0, 8)}`;
-    o.selected = chosen.includes(s.id);
-    return o;
-  }));
-}
 
 // ---- the list and the form
 
