@@ -32,30 +32,17 @@ pub struct ServeArgs {
     /// counts below.
     #[arg(long, env = "CULDESAC_WORKERS")]
     workers: Option<usize>,
-    /// Episodes simulated at once (default: one per CPU).
-    #[arg(long, env = "CULDESAC_EPISODE_WORKERS")]
-    episode_workers: Option<usize>,
-    /// Tuning jobs run at once.
-    #[arg(long, env = "CULDESAC_TUNING_WORKERS", default_value_t = 1)]
-    tuning_workers: usize,
-    /// Threads evaluating GA generations (default: one per CPU).
-    #[arg(long, env = "CULDESAC_TUNING_THREADS")]
-    tuning_threads: Option<usize>,
+    #[command(flatten)]
+    run: RunArgs,
     /// Queued plus running episodes before submissions get 503.
     #[arg(long, env = "CULDESAC_EPISODE_QUEUE", default_value_t = culdesac::config::DEFAULT_EPISODE_QUEUE)]
     episode_queue: u64,
     /// Queued plus running tuning jobs before submissions get 503.
     #[arg(long, env = "CULDESAC_TUNING_QUEUE", default_value_t = culdesac::config::DEFAULT_TUNING_QUEUE)]
     tuning_queue: u64,
-    /// Comparisons run at once.
-    #[arg(long, env = "CULDESAC_COMPARISON_WORKERS", default_value_t = 1)]
-    comparison_workers: usize,
     /// Queued plus running comparisons before submissions get 503.
     #[arg(long, env = "CULDESAC_COMPARISON_QUEUE", default_value_t = culdesac::config::DEFAULT_COMPARISON_QUEUE)]
     comparison_queue: u64,
-    /// Job lease, milliseconds: a killed server's jobs are resumed this long after it died.
-    #[arg(long, env = "CULDESAC_LEASE_MS", default_value_t = 15_000)]
-    lease_ms: u64,
     /// How long a request body may take to arrive, milliseconds (408 after),
     /// 100 to 59 999: less than the 60 s handler timeout.
     #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS", default_value_t = 30_000,
@@ -208,13 +195,41 @@ pub(crate) async fn terminated() {
     }
 }
 
+/// How a process runs jobs: the flags `serve` and `worker` share.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Episodes simulated at once (default: one per CPU).
+    #[arg(long, env = "CULDESAC_EPISODE_WORKERS")]
+    pub episode_workers: Option<usize>,
+    /// Tuning jobs run at once.
+    #[arg(long, env = "CULDESAC_TUNING_WORKERS", default_value_t = 1)]
+    pub tuning_workers: usize,
+    /// Threads evaluating GA generations (default: one per CPU).
+    #[arg(long, env = "CULDESAC_TUNING_THREADS")]
+    pub tuning_threads: Option<usize>,
+    /// Comparisons run at once.
+    #[arg(long, env = "CULDESAC_COMPARISON_WORKERS", default_value_t = 1)]
+    pub comparison_workers: usize,
+    /// Job lease, milliseconds: a killed process's jobs are resumed by
+    /// another this long after it died (use the same value in every process).
+    #[arg(long, env = "CULDESAC_LEASE_MS", default_value_t = 15_000)]
+    pub lease_ms: u64,
+}
+
+impl RunArgs {
+    /// The lease these flags ask for (at least 100 ms).
+    pub fn lease(&self) -> Duration {
+        Duration::from_millis(self.lease_ms.max(100))
+    }
+}
+
 pub fn serve(args: ServeArgs) -> Result<ExitCode> {
     init_tracing();
     let defaults = Limits::default();
     let api_only = args.workers == Some(0);
     let episode_workers = args
         .workers
-        .or(args.episode_workers)
+        .or(args.run.episode_workers)
         .unwrap_or(defaults.episode_workers);
     let config = ServiceConfig {
         listen: args.listen,
@@ -222,17 +237,17 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
         metrics_listen: args.metrics_listen,
         limits: Limits {
             episode_workers,
-            tuning_workers: if api_only { 0 } else { args.tuning_workers },
-            tuning_threads: args.tuning_threads.unwrap_or(defaults.tuning_threads),
+            tuning_workers: if api_only { 0 } else { args.run.tuning_workers },
+            tuning_threads: args.run.tuning_threads.unwrap_or(defaults.tuning_threads),
             episode_queue: args.episode_queue,
             tuning_queue: args.tuning_queue,
             comparison_workers: if api_only {
                 0
             } else {
-                args.comparison_workers.max(1)
+                args.run.comparison_workers.max(1)
             },
             comparison_queue: args.comparison_queue,
-            lease: Duration::from_millis(args.lease_ms.max(100)),
+            lease: args.run.lease(),
             body_read_timeout: Duration::from_millis(args.body_read_timeout_ms),
             allow_anonymous: args.allow_anonymous,
             quotas: QuotaLimits {

@@ -9,7 +9,6 @@
 
 use std::net::SocketAddr;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -29,33 +28,19 @@ pub struct WorkerArgs {
     /// probes it.
     #[arg(long, env = "CULDESAC_HEALTH_LISTEN")]
     health_listen: Option<SocketAddr>,
-    /// Episodes simulated at once (default: one per CPU).
-    #[arg(long, env = "CULDESAC_EPISODE_WORKERS")]
-    episode_workers: Option<usize>,
-    /// Tuning jobs run at once.
-    #[arg(long, env = "CULDESAC_TUNING_WORKERS", default_value_t = 1)]
-    tuning_workers: usize,
-    /// Threads evaluating GA generations (default: one per CPU).
-    #[arg(long, env = "CULDESAC_TUNING_THREADS")]
-    tuning_threads: Option<usize>,
-    /// Comparisons run at once.
-    #[arg(long, env = "CULDESAC_COMPARISON_WORKERS", default_value_t = 1)]
-    comparison_workers: usize,
-    /// Job lease, milliseconds: a killed worker's jobs are resumed by another
-    /// this long after it died (use the same value in every process).
-    #[arg(long, env = "CULDESAC_LEASE_MS", default_value_t = 15_000)]
-    lease_ms: u64,
+    #[command(flatten)]
+    run: super::serve::RunArgs,
 }
 
 pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
     super::serve::init_tracing();
     let defaults = Limits::default();
     let limits = Limits {
-        episode_workers: args.episode_workers.unwrap_or(defaults.episode_workers),
-        tuning_workers: args.tuning_workers,
-        tuning_threads: args.tuning_threads.unwrap_or(defaults.tuning_threads),
-        comparison_workers: args.comparison_workers,
-        lease: Duration::from_millis(args.lease_ms.max(100)),
+        episode_workers: args.run.episode_workers.unwrap_or(defaults.episode_workers),
+        tuning_workers: args.run.tuning_workers,
+        tuning_threads: args.run.tuning_threads.unwrap_or(defaults.tuning_threads),
+        comparison_workers: args.run.comparison_workers,
+        lease: args.run.lease(),
         ..defaults
     };
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
