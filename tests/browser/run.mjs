@@ -216,6 +216,19 @@ test('a map file through the import endpoint becomes the editor world', async ()
   assert.equal(world.grid.rows[2], '#..##..#');
   assert.equal(await page.locator('#new-name').inputValue(), 'box');
   await shot(page, 'new-imported');
+  // The same box as the text form, and as a ROS map_server YAML with its PGM (chosen together).
+  const rows = ['########', '#......#', '#..##..#', '#..##..#', '#......#', '########'];
+  await page.locator('#new-file').setInputFiles({ name: 'box.txt', mimeType: 'text/plain', buffer: Buffer.from(`8 6 1\n${rows.join('\n')}\n`) });
+  await page.locator('#drop-note', { hasText: 'box.txt (text)' }).waitFor();
+  assert.deepEqual((await page.evaluate(() => window.culdesacEditor.spec.world)).grid.rows, rows);
+  const pgm = `P2\n8 6\n255\n${rows.map((r) => [...r].map((c) => (c === '#' ? 0 : 254)).join(' ')).join('\n')}\n`;
+  const yaml = 'image: room.pgm\nresolution: 1.0\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n';
+  await page.locator('#new-file').setInputFiles([
+    { name: 'room.yaml', mimeType: 'text/yaml', buffer: Buffer.from(yaml) },
+    { name: 'room.pgm', mimeType: 'image/x-portable-graymap', buffer: Buffer.from(pgm) },
+  ]);
+  await page.locator('#drop-note', { hasText: 'room.yaml (ros)' }).waitFor();
+  assert.deepEqual((await page.evaluate(() => window.culdesacEditor.spec.world)).grid.rows, rows);
   await page.done();
 });
 
