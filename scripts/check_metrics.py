@@ -29,6 +29,7 @@ REQUIRED = {
     "culdesac_jobs": "gauge",
     "culdesac_simulated_steps": "counter",
     "culdesac_tuning_evaluations": "counter",
+    "culdesac_work_chunks": "counter",
     "culdesac_admissions_refused": "counter",
     "culdesac_db_wait_seconds": "histogram",
     "culdesac_build_info": "gauge",

@@ -679,7 +679,8 @@ impl AsyncWrite for Watched {
 ///
 /// `/healthz` answers 200 while the worker loops run and the database
 /// answers, 503 otherwise (also once shutting down), so a probe restarts a
-/// worker that lost its database. SIGTERM (the token) stops claiming, hands
+/// worker that lost its database; `/metrics` on the same listener is this
+/// process's Prometheus text (what its workers simulated and evaluated). SIGTERM (the token) stops claiming, hands
 /// running jobs back to the queue at a safe point (resumable), and closes
 /// the store, exactly as `serve` does.
 pub struct WorkerProcess {
@@ -716,6 +717,7 @@ impl WorkerProcess {
         let health_task = health.map(|listener| {
             let app = axum::Router::new()
                 .route("/healthz", axum::routing::get(worker_health))
+                .route("/metrics", axum::routing::get(worker_metrics))
                 .with_state((store.clone(), ready));
             let stop = shutdown.clone();
             tokio::spawn(async move {
@@ -761,6 +763,36 @@ impl WorkerProcess {
     pub async fn wait(self) -> anyhow::Result<()> {
         self.task.await.context("the worker task panicked")?
     }
+}
+
+/// `GET /metrics` of a worker process: this process's counters (steps,
+/// evaluations, work chunks) as the API's `/metrics` renders them.
+async fn worker_metrics(
+    axum::extract::State((store, _)): axum::extract::State<(
+        Store,
+        Arc<std::sync::atomic::AtomicBool>,
+    )>,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    let counts = match store.job_counts().await {
+        Ok(counts) => counts,
+        Err(e) => {
+            tracing::warn!(error = %e, "metrics: counting jobs failed");
+            return axum::http::StatusCode::SERVICE_UNAVAILABLE.into_response();
+        }
+    };
+    let counts = counts
+        .into_iter()
+        .map(|(kind, status, n)| (kind.as_str(), status.as_str(), n))
+        .collect();
+    (
+        [(
+            axum::http::header::CONTENT_TYPE,
+            axum::http::HeaderValue::from_static(crate::metrics::CONTENT_TYPE),
+        )],
+        crate::metrics::render(&counts),
+    )
+        .into_response()
 }
 
 /// `GET /healthz` of a worker process.

@@ -37,6 +37,13 @@ pub struct Limits {
     pub comparison_workers: usize,
     /// Threads of the rayon pool that evaluates GA generations.
     pub tuning_threads: usize,
+    /// Work chunks (pieces of a tuning generation or a comparison, any
+    /// job's, from any process on the database) evaluated at once, each on
+    /// the rayon pool; 0 evaluates none (an API-only process).
+    pub chunk_workers: usize,
+    /// Genomes per work chunk of the tuning generations this process
+    /// coordinates (see `jobs::chunks`).
+    pub chunk_genomes: usize,
     /// Queued plus running episodes accepted before `POST /v1/episodes` answers 503.
     pub episode_queue: u64,
     /// Queued plus running tuning jobs accepted before `POST /v1/tuning-jobs` answers 503.
@@ -154,6 +161,21 @@ pub const DEFAULT_EPISODE_QUEUE: u64 = 256;
 pub const DEFAULT_TUNING_QUEUE: u64 = 16;
 /// Default capacity of the comparison queue.
 pub const DEFAULT_COMPARISON_QUEUE: u64 = 16;
+/// Default genomes per work chunk: small enough that a generation of the
+/// default population (22 children) makes 6 chunks to spread over workers,
+/// large enough that a chunk's two transactions are noise beside its
+/// evaluations (each is `scenarios × seeds` episodes).
+pub const DEFAULT_CHUNK_GENOMES: usize = 4;
+/// Most genomes per work chunk (a whole population).
+pub const MAX_CHUNK_GENOMES: usize = 512;
+
+/// Default number of chunk workers for a pool of `threads` and chunks of
+/// `chunk_genomes`: enough chunks in flight to keep every thread busy, plus
+/// one so that a chunk's slowest evaluation does not leave threads idle.
+pub fn default_chunk_workers(threads: usize, chunk_genomes: usize) -> usize {
+    (threads.div_ceil(chunk_genomes.max(1)) + 1).max(2)
+}
+
 /// Default lease.
 pub const DEFAULT_LEASE: Duration = Duration::from_secs(15);
 /// Default cap on the samples stored per episode: about 30 MB of NDJSON
@@ -171,6 +193,8 @@ impl Default for Limits {
             tuning_workers: 1,
             comparison_workers: 1,
             tuning_threads: cpus,
+            chunk_workers: default_chunk_workers(cpus, DEFAULT_CHUNK_GENOMES),
+            chunk_genomes: DEFAULT_CHUNK_GENOMES,
             episode_queue: DEFAULT_EPISODE_QUEUE,
             tuning_queue: DEFAULT_TUNING_QUEUE,
             comparison_queue: DEFAULT_COMPARISON_QUEUE,

@@ -27,6 +27,7 @@
 //! | `culdesac_jobs` | gauge (read from the database) | `kind`, `state` |
 //! | `culdesac_simulated_steps_total` | counter | `kind` (`episode`, `tuning`, `comparison`) |
 //! | `culdesac_tuning_evaluations_total` | counter | |
+//! | `culdesac_work_chunks_total` | counter | `event` (`claimed`, `completed`, `reclaimed`, `released`) |
 //! | `culdesac_admissions_refused_total` | counter | `reason` |
 //! | `culdesac_db_wait_seconds` | histogram, 50 µs – 10 s | `what` (the transaction) |
 //! | `culdesac_build_info` | gauge, 1 | `version` |
@@ -71,6 +72,11 @@ pub const ADMISSION_REASONS: &[&str] = &[
     "rate_limit_key",
     "tuning_queue_full",
 ];
+
+/// The events of `culdesac_work_chunks_total`: chunks this process's
+/// workers claimed and completed, chunks its reaper put back to pending
+/// after their lease ran out, chunks its workers handed back on shutdown.
+pub const CHUNK_EVENTS: &[&str] = &["claimed", "completed", "reclaimed", "released"];
 
 /// The kinds of `culdesac_simulated_steps_total`.
 pub const STEP_KINDS: &[&str] = &["comparison", "episode", "tuning"];
@@ -217,6 +223,7 @@ struct Registry {
     http_duration: Histograms,
     simulated_steps: Counters,
     tuning_evaluations: Counters,
+    work_chunks: Counters,
     admissions_refused: Counters,
     db_wait: Histograms,
 }
@@ -224,6 +231,7 @@ struct Registry {
 static REGISTRY: LazyLock<Registry> = LazyLock::new(|| {
     let reasons: Vec<&[&str]> = ADMISSION_REASONS.iter().map(std::slice::from_ref).collect();
     let kinds: Vec<&[&str]> = STEP_KINDS.iter().map(std::slice::from_ref).collect();
+    let chunk_events: Vec<&[&str]> = CHUNK_EVENTS.iter().map(std::slice::from_ref).collect();
     Registry {
         started: Instant::now(),
         http_requests: Counters::new(
@@ -249,6 +257,12 @@ static REGISTRY: LazyLock<Registry> = LazyLock::new(|| {
             "Genome evaluations done by tuning jobs.",
             &[],
             &[&[]],
+        ),
+        work_chunks: Counters::new(
+            "culdesac_work_chunks_total",
+            "Work chunks (pieces of a tuning generation or a comparison) claimed, completed, reclaimed after an expired lease and released on shutdown by this process.",
+            &["event"],
+            &chunk_events,
         ),
         admissions_refused: Counters::new(
             "culdesac_admissions_refused_total",
@@ -299,6 +313,11 @@ pub fn tuning_evaluations(n: u64) {
     REGISTRY.tuning_evaluations.add(&[], n);
 }
 
+/// Adds `n` work chunk events (`event` is one of [`CHUNK_EVENTS`]).
+pub fn work_chunks(event: &'static str, n: u64) {
+    REGISTRY.work_chunks.add(&[event], n);
+}
+
 /// Counts one submission refused before admission, by `reason`
 /// (`episode_queue_full`, `quota_active_jobs`, `rate_limit_key`, … — see
 /// [`ADMISSION_REASONS`]).
@@ -339,6 +358,7 @@ pub fn render(jobs: &JobCounts) -> String {
     }
     r.simulated_steps.render(&mut out);
     r.tuning_evaluations.render(&mut out);
+    r.work_chunks.render(&mut out);
     r.admissions_refused.render(&mut out);
     r.db_wait.render(&mut out);
     header(

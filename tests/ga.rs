@@ -539,3 +539,80 @@ fn a_fixed_seed_reproduces_the_recorded_golden_run() {
         assert_eq!(saved["rng"]["word_pos"], word_pos, "{crossover:?}");
     }
 }
+
+/// A permutation of `0..n` from a small deterministic generator (no RNG
+/// crate needed): chunks of a plan "arriving" in an arbitrary order.
+fn shuffled(n: usize, seed: u64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    for i in (1..n).rev() {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        order.swap(i, (x % (i as u64 + 1)) as usize);
+    }
+    order
+}
+
+#[test]
+fn plan_and_reduce_with_chunks_evaluated_in_any_order_equal_step() {
+    for (seed, chunk) in [(1u64, 1usize), (2, 3), (3, 5), (4, 64)] {
+        let ga = rastrigin_ga(GaConfig {
+            crossover: if seed % 2 == 0 {
+                Crossover::Sbx { eta: 15.0 }
+            } else {
+                Crossover::Blx { alpha: 0.5 }
+            },
+            ..small_config(seed)
+        });
+        let mut stepped = ga.initial_state();
+        let mut pieced = ga.initial_state();
+        while !ga.is_finished(&stepped) {
+            ga.step(&mut stepped, &rastrigin, &pool(2), &never)
+                .expect("step");
+            let plan = ga.plan(&pieced).expect("plan");
+            assert_eq!(plan.generation(), pieced.generation());
+            assert_eq!(
+                ga.plan(&pieced).expect("plan again"),
+                plan,
+                "planning is pure"
+            );
+            // Evaluate in chunks, the chunks in a shuffled order, each on
+            // its own pool, and put the scores back by index.
+            let genomes = plan.genomes();
+            let chunks: Vec<_> = (0..genomes.len()).step_by(chunk).collect();
+            let mut scores = vec![f64::NAN; genomes.len()];
+            for i in shuffled(chunks.len(), seed + pieced.generation() as u64) {
+                let start = chunks[i];
+                let end = (start + chunk).min(genomes.len());
+                let part =
+                    culdesac::ga::evaluate(&genomes[start..end], &rastrigin, &pool(1), &never)
+                        .expect("not cancelled");
+                scores[start..end].copy_from_slice(&part);
+            }
+            ga.reduce(&mut pieced, plan, &scores).expect("reduce");
+            assert_eq!(json(&pieced), json(&stepped), "seed {seed}, chunk {chunk}");
+        }
+    }
+}
+
+#[test]
+fn reduce_refuses_a_plan_of_another_generation_or_the_wrong_number_of_scores() {
+    let ga = rastrigin_ga(small_config(9));
+    let mut state = ga.initial_state();
+    let plan = ga.plan(&state).expect("plan");
+    let n = plan.genomes().len();
+    let before = json(&state);
+    assert!(matches!(
+        ga.reduce(&mut state, plan.clone(), &vec![0.0; n - 1]),
+        Err(StepError::InvalidState(_))
+    ));
+    assert_eq!(json(&state), before, "a refused reduce changes nothing");
+    ga.reduce(&mut state, plan.clone(), &vec![0.0; n])
+        .expect("reduce");
+    assert!(matches!(
+        ga.reduce(&mut state, plan, &vec![0.0; n]),
+        Err(StepError::InvalidState(_))
+    ));
+    assert_eq!(state.generation(), 1);
+}

@@ -214,12 +214,39 @@ pub struct RunArgs {
     /// another this long after it died (use the same value in every process).
     #[arg(long, env = "CULDESAC_LEASE_MS", default_value_t = 15_000)]
     pub lease_ms: u64,
+    /// Work chunks (pieces of any process's tuning generations and
+    /// comparisons) evaluated at once (default: tuning threads ÷ chunk
+    /// genomes + 1, at least 2).
+    #[arg(long, env = "CULDESAC_CHUNK_WORKERS")]
+    pub chunk_workers: Option<usize>,
+    /// Genomes per work chunk of the tuning generations this process
+    /// coordinates (1 to 512): smaller spreads a generation over more
+    /// workers, larger costs fewer database round trips per generation.
+    #[arg(long, env = "CULDESAC_CHUNK_GENOMES",
+          default_value_t = culdesac::config::DEFAULT_CHUNK_GENOMES,
+          value_parser = chunk_genomes)]
+    pub chunk_genomes: usize,
+}
+
+/// Reads `--chunk-genomes`: 1 to `MAX_CHUNK_GENOMES`.
+fn chunk_genomes(text: &str) -> Result<usize, String> {
+    let max = culdesac::config::MAX_CHUNK_GENOMES;
+    match text.parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number from 1 to {max}")),
+    }
 }
 
 impl RunArgs {
     /// The lease these flags ask for (at least 100 ms).
     pub fn lease(&self) -> Duration {
         Duration::from_millis(self.lease_ms.max(100))
+    }
+
+    /// The chunk workers these flags ask for, with `threads` pool threads.
+    pub fn chunk_workers(&self, threads: usize) -> usize {
+        self.chunk_workers
+            .unwrap_or_else(|| culdesac::config::default_chunk_workers(threads, self.chunk_genomes))
     }
 }
 
@@ -231,6 +258,7 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
         .workers
         .or(args.run.episode_workers)
         .unwrap_or(defaults.episode_workers);
+    let tuning_threads = args.run.tuning_threads.unwrap_or(defaults.tuning_threads);
     let config = ServiceConfig {
         listen: args.listen,
         database: args.database,
@@ -238,7 +266,13 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
         limits: Limits {
             episode_workers,
             tuning_workers: if api_only { 0 } else { args.run.tuning_workers },
-            tuning_threads: args.run.tuning_threads.unwrap_or(defaults.tuning_threads),
+            tuning_threads,
+            chunk_workers: if api_only {
+                0
+            } else {
+                args.run.chunk_workers(tuning_threads)
+            },
+            chunk_genomes: args.run.chunk_genomes,
             episode_queue: args.episode_queue,
             tuning_queue: args.tuning_queue,
             comparison_workers: if api_only {

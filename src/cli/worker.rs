@@ -35,10 +35,13 @@ pub struct WorkerArgs {
 pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
     super::serve::init_tracing();
     let defaults = Limits::default();
+    let tuning_threads = args.run.tuning_threads.unwrap_or(defaults.tuning_threads);
     let limits = Limits {
         episode_workers: args.run.episode_workers.unwrap_or(defaults.episode_workers),
         tuning_workers: args.run.tuning_workers,
-        tuning_threads: args.run.tuning_threads.unwrap_or(defaults.tuning_threads),
+        tuning_threads,
+        chunk_workers: args.run.chunk_workers(tuning_threads),
+        chunk_genomes: args.run.chunk_genomes,
         comparison_workers: args.run.comparison_workers,
         lease: args.run.lease(),
         ..defaults

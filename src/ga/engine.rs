@@ -8,9 +8,10 @@ use rayon::ThreadPool;
 use super::bounds::{GeneBounds, validate_bounds};
 use super::config::{Crossover, GaConfig};
 use super::error::{GaError, StepError};
-use super::fitness::{CancelFlag, Fitness, evaluate_all};
+use super::fitness::{CancelFlag, Fitness, evaluate_all, finite_or_invalid};
 use super::operators::{blx_alpha, gaussian_mutation, sbx, tournament};
 use super::random::Draws;
+use super::random::RngPosition;
 use super::state::{GaOutcome, GaState, GenerationStats};
 
 /// A genetic algorithm ready to run: a validated [`GaConfig`] and the
@@ -175,6 +176,11 @@ impl Ga {
     /// by tournament, crossover with probability `crossover_rate` (else
     /// copies), Gaussian mutation, and evaluation of the children on `pool`.
     ///
+    /// It is exactly [`plan`](Self::plan), [`evaluate`](super::evaluate) of
+    /// the plan's genomes, and [`reduce`](Self::reduce); callers that
+    /// evaluate elsewhere (in chunks, on other machines) call those three
+    /// themselves and get the same generation.
+    ///
     /// If `cancel` is set before or during the generation, returns
     /// [`StepError::Cancelled`] and leaves `state` untouched.
     pub fn step<'s, F, C>(
@@ -188,37 +194,96 @@ impl Ga {
         F: Fitness + ?Sized,
         C: CancelFlag + ?Sized,
     {
+        let plan = self.plan(state)?;
+        if cancel.is_cancelled() {
+            return Err(StepError::Cancelled);
+        }
+        // Nothing in `state` changes until the generation's evaluations are
+        // all done, so a cancellation (or a panicking fitness) leaves it at
+        // the last completed generation.
+        let scores =
+            evaluate_all(plan.genomes(), fitness, pool, cancel).ok_or(StepError::Cancelled)?;
+        self.reduce(state, plan, &scores)
+    }
+
+    /// The first half of a generation: the genomes it must evaluate, in
+    /// order (the whole initial population for generation 0, else the
+    /// children bred from the last completed generation), with what
+    /// [`reduce`](Self::reduce) needs to finish it. Pure: `state` is not
+    /// changed and the same state always gives the same plan, so any
+    /// process holding the state (a checkpoint) plans the same genomes.
+    pub fn plan(&self, state: &GaState) -> Result<GenerationPlan, StepError> {
         self.check_state(state).map_err(StepError::InvalidState)?;
         if self.is_finished(state) {
             return Err(StepError::Finished);
         }
-        if cancel.is_cancelled() {
-            return Err(StepError::Cancelled);
-        }
         let generation = state.generation();
+        if generation == 0 {
+            return Ok(GenerationPlan {
+                generation,
+                genomes: state.population.clone(),
+                elites: Vec::new(),
+                elite_fitness: Vec::new(),
+                rng_after: state.rng,
+            });
+        }
+        let mut draws = Draws::at(state.rng);
+        let (elites, elite_fitness) = self.elites(state);
+        let genomes = self.breed(&state.population, &state.fitness, &mut draws);
+        Ok(GenerationPlan {
+            generation,
+            genomes,
+            elites,
+            elite_fitness,
+            rng_after: draws.position(),
+        })
+    }
+
+    /// The second half of a generation: given the fitness of every genome
+    /// of `plan` (in the plan's order, however and wherever they were
+    /// computed), moves `state` to the completed generation and returns its
+    /// statistics. A non-finite score is recorded as
+    /// [`INVALID_FITNESS`](super::INVALID_FITNESS).
+    ///
+    /// Fails with [`StepError::InvalidState`], leaving `state` untouched,
+    /// if `plan` was not made from `state` (another generation) or
+    /// `scores` does not hold one value per planned genome.
+    pub fn reduce<'s>(
+        &self,
+        state: &'s mut GaState,
+        plan: GenerationPlan,
+        scores: &[f64],
+    ) -> Result<&'s GenerationStats, StepError> {
+        let invalid = |what: String| Err(StepError::InvalidState(GaError::State(what)));
+        if plan.generation != state.generation() {
+            return invalid(format!(
+                "the plan is for generation {}, the state is before generation {}",
+                plan.generation,
+                state.generation()
+            ));
+        }
+        if scores.len() != plan.genomes.len() {
+            return invalid(format!(
+                "{} fitness values for {} planned genomes",
+                scores.len(),
+                plan.genomes.len()
+            ));
+        }
+        let generation = plan.generation;
         let evaluations_before = state.latest().map_or(0, |latest| latest.evaluations);
-        // Nothing in `state` changes until the generation's evaluations are
-        // all done, so a cancellation (or a panicking fitness) leaves it at
-        // the last completed generation.
-        let evaluated = if generation == 0 {
-            let scores = evaluate_all(&state.population, fitness, pool, cancel)
-                .ok_or(StepError::Cancelled)?;
-            state.fitness = scores;
-            state.population.len()
-        } else {
-            let mut draws = Draws::at(state.rng);
-            let (mut population, mut scores) = self.elites(state);
-            let children = self.breed(&state.population, &state.fitness, &mut draws);
-            let child_scores =
-                evaluate_all(&children, fitness, pool, cancel).ok_or(StepError::Cancelled)?;
-            let evaluated = children.len();
-            population.extend(children);
-            scores.extend(child_scores);
-            state.rng = draws.position();
-            state.population = population;
-            state.fitness = scores;
-            evaluated
-        };
+        let evaluated = plan.genomes.len();
+        let GenerationPlan {
+            genomes,
+            mut elites,
+            mut elite_fitness,
+            rng_after,
+            ..
+        } = plan;
+        elites.extend(genomes);
+        elite_fitness.extend(scores.iter().map(|&score| finite_or_invalid(score)));
+        state.rng = rng_after;
+        state.population = elites;
+        state.fitness = elite_fitness;
         let stats = GenerationStats::of(
             generation,
             &state.population,
@@ -310,5 +375,31 @@ impl Ga {
         state.outcome().ok_or_else(|| {
             StepError::InvalidState(GaError::State("no generation was evaluated".into()))
         })
+    }
+}
+
+/// One generation between [`Ga::plan`] and [`Ga::reduce`]: the genomes to
+/// evaluate and what the GA keeps meanwhile (the elites with their fitness,
+/// the random number generator after breeding). Plain data; the genomes
+/// may be evaluated in any order, in any number of pieces, anywhere.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GenerationPlan {
+    generation: usize,
+    genomes: Vec<Vec<f64>>,
+    elites: Vec<Vec<f64>>,
+    elite_fitness: Vec<f64>,
+    rng_after: RngPosition,
+}
+
+impl GenerationPlan {
+    /// The index of the generation this plan completes.
+    pub fn generation(&self) -> usize {
+        self.generation
+    }
+
+    /// The genomes to evaluate, in the order [`Ga::reduce`] wants their
+    /// fitness.
+    pub fn genomes(&self) -> &[Vec<f64>] {
+        &self.genomes
     }
 }

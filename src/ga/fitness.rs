@@ -67,12 +67,15 @@ where
     }
 }
 
-/// The fitness of every genome, in the order given, or `None` if the cancel
-/// flag was set at any point (evaluations not yet started are skipped).
+/// The fitness of every genome, in the order given (a non-finite value
+/// recorded as [`INVALID_FITNESS`]), or `None` if the cancel flag was set at
+/// any point (evaluations not yet started are skipped). What
+/// [`Ga::step`](super::Ga::step) does between plan and reduce, for callers
+/// that evaluate a plan's genomes in pieces.
 ///
 /// Each genome is its own rayon task (`with_max_len(1)`), so slow and fast
 /// evaluations balance across threads; `collect` keeps the input order.
-pub(crate) fn evaluate_all<F, C>(
+pub fn evaluate_all<F, C>(
     genomes: &[Vec<f64>],
     fitness: &F,
     pool: &ThreadPool,
@@ -97,7 +100,7 @@ where
     scores.into_iter().collect()
 }
 
-fn finite_or_invalid(score: f64) -> f64 {
+pub(crate) fn finite_or_invalid(score: f64) -> f64 {
     if score.is_finite() {
         score
     } else {

@@ -50,6 +50,18 @@
 //! the population standard deviation of the gene divided by its range: 0
 //! for a converged population, about 0.29 for a uniform random one.
 //!
+//! # A generation in pieces
+//!
+//! [`Ga::step`] is three pure parts, public for callers that spread one
+//! generation's evaluations over several threads pools or machines (the
+//! service's tuning jobs fan them out as claimable chunks):
+//! [`Ga::plan`] gives the genomes to evaluate ([`GenerationPlan`]),
+//! [`evaluate`] (or anything else) computes their fitness, in any order and
+//! any number of pieces, and [`Ga::reduce`] takes the scores in the plan's
+//! order and completes the generation. Since the fitness is a pure function
+//! of the genome, `plan` + any evaluation + `reduce` is bit for bit `step`
+//! (`tests/ga.rs`).
+//!
 //! # Determinism contract
 //!
 //! * All randomness comes from one `rand_chacha::ChaCha8Rng`, created with
@@ -121,7 +133,7 @@ pub use config::{
     BLX_ALPHA_LIMITS, Crossover, GENE_MAGNITUDE_LIMIT, GENERATIONS_LIMITS, GENES_LIMITS, GaConfig,
     POPULATION_LIMITS, RATE_LIMITS, SBX_ETA_LIMITS,
 };
-pub use engine::Ga;
+pub use engine::{Ga, GenerationPlan};
 pub use error::{GaError, StepError};
-pub use fitness::{CancelFlag, Fitness, INVALID_FITNESS};
+pub use fitness::{CancelFlag, Fitness, INVALID_FITNESS, evaluate_all as evaluate};
 pub use state::{GaOutcome, GaState, GenerationStats};

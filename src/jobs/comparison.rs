@@ -1,23 +1,25 @@
-//! Comparison jobs: every controller on every scenario with every seed, on
-//! the shared rayon pool, stored as one table when all runs are done.
+//! Comparison jobs: every controller on every scenario with every seed,
+//! stored as one table when all runs are done. Each (controller, scenario)
+//! cell is a work chunk (`chunks.rs`) that any process's chunk workers
+//! evaluate on their rayon pool — the cell's runs and its row, with
+//! [`crate::compare::compare_counted`] on that one cell — and the
+//! coordinator (the worker holding the job) stores the rows in chunk order,
+//! which is `compare`'s controller-major order.
 //!
 //! The payload is self-contained (scenarios and complete controller
-//! parameters resolved at submission), and [`crate::compare::compare`] is
-//! deterministic on any thread count, so the table depends only on the
-//! request: a job handed back on shutdown, or re-run after a crash, ends
-//! with the same rows. Nothing is checkpointed; the work is split by
-//! scenario only so that a cancel or a shutdown is noticed between
-//! scenarios instead of after the whole table.
-
-use std::sync::Arc;
-use std::sync::atomic::Ordering;
+//! parameters resolved at submission), and a cell's row depends only on the
+//! cell (its runs are seeded, its shortest path is the scenario's), so the
+//! table depends only on the request, not on which workers computed which
+//! cells: a job handed back on shutdown, or taken over after a crash, ends
+//! with the same rows, reusing the cells already done. A cancel or a
+//! shutdown is noticed between cells (a cell is not cut short).
 
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use super::chunks::{Round, wait_round};
 use super::keeper::StopReason;
 use super::{Worker, finish_stopped};
-use crate::compare::{ComparisonRow, compare_counted};
 use crate::nav::{ControllerConfig, ControllerSpec};
 use crate::scenario::{Scenario, ScenarioSpec};
 use crate::store::ClaimedJob;
@@ -62,12 +64,6 @@ pub struct ComparisonPayload {
     pub max_steps: u64,
 }
 
-/// The table as stored: `{"results": [row, …]}`, controller-major. A
-/// non-finite number (an open world's infinite clearance) is stored as null.
-pub fn result_json(rows: &[ComparisonRow]) -> serde_json::Value {
-    json!({ "results": rows })
-}
-
 /// A payload's labelled scenarios and controllers, built.
 pub type Built = (Vec<(String, Scenario)>, Vec<(String, ControllerConfig)>);
 
@@ -98,66 +94,75 @@ pub fn build(payload: &ComparisonPayload) -> Result<Built, String> {
     Ok((scenarios, controllers))
 }
 
-/// Runs a claimed comparison job to one of its ends.
+/// Runs a claimed comparison job to one of its ends: publishes one work
+/// chunk per (controller, scenario) cell, controller-major (the table's row
+/// order), waits for every cell's row and stores the table.
 pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let id = job.record.id.clone();
     let payload: ComparisonPayload = match serde_json::from_value(job.record.payload.clone()) {
         Ok(p) => p,
         Err(e) => return worker.fail(&job, &format!("unreadable payload: {e}")).await,
     };
-    let (scenarios, controllers) = match build(&payload) {
-        Ok(built) => built,
-        Err(e) => return worker.fail(&job, &e).await,
-    };
+    // Built here only to refuse a bad payload before any chunk is written.
+    if let Err(e) = build(&payload) {
+        return worker.fail(&job, &e).await;
+    }
     tracing::info!(job_id = %id, attempt = job.attempt, "comparison started");
     let keeper = worker.keep_lease(&job);
     let flags = keeper.flags();
-    let (pool, stop) = (Arc::clone(&worker.pool), Arc::clone(&flags.stop));
-    let (seeds, max_steps) = (payload.seeds.clone(), payload.max_steps);
-    let computed = tokio::task::spawn_blocking(move || {
-        let mut by_scenario = Vec::with_capacity(scenarios.len());
-        for scenario in &scenarios {
-            if stop.load(Ordering::Acquire) {
-                return None;
-            }
-            let (cells, steps) = compare_counted(
-                std::slice::from_ref(scenario),
-                &controllers,
-                &seeds,
-                max_steps,
-                &pool,
-            );
-            crate::metrics::simulated_steps("comparison", steps);
-            by_scenario.push(cells);
+    let inputs: Vec<serde_json::Value> = (0..payload.controllers.len())
+        .flat_map(|c| {
+            (0..payload.scenarios.len()).map(move |s| json!({ "controller": c, "scenario": s }))
+        })
+        .collect();
+    let published = worker
+        .store
+        .publish_chunks(&id, &job.lease_token, 0, &inputs)
+        .await;
+    match published {
+        Ok(Some(_)) => worker.hub.notify_queued(),
+        Ok(None) => flags.lease_lost(),
+        Err(e) => {
+            keeper.stop();
+            return worker
+                .fail(&job, &format!("storing work chunks failed: {e}"))
+                .await;
         }
-        // `compare` orders rows controller-major; keep that order overall.
-        let mut rows = Vec::with_capacity(scenarios.len() * controllers.len());
-        for c in 0..controllers.len() {
-            for cells in &by_scenario {
-                rows.push(cells[c].clone());
-            }
-        }
-        Some(rows)
-    })
-    .await;
+    }
+    let waited = if flags.should_stop() {
+        Ok(Round::Stopped)
+    } else {
+        wait_round(worker, &id, 0, inputs.len(), &flags).await
+    };
     keeper.stop();
-    let rows = match computed {
-        Ok(Some(rows)) if flags.reason() != Some(StopReason::LeaseLost) => rows,
+    let rows: Vec<serde_json::Value> = match waited {
+        Ok(Round::Done(chunks)) if flags.reason() != Some(StopReason::LeaseLost) => chunks
+            .into_iter()
+            .map(|chunk| chunk.result.unwrap_or_default())
+            .collect(),
         Ok(_) => return finish_stopped(worker, &job, flags.reason()).await,
         Err(e) => {
             return worker
-                .fail(&job, &format!("the comparison panicked: {e}"))
+                .fail(&job, &format!("reading work chunks failed: {e}"))
                 .await;
         }
     };
+    // The table as stored: `{"results": [row, …]}`, controller-major, each
+    // row a `ComparisonRow` as its chunk stored it (a non-finite number, an
+    // open world's infinite clearance, as null).
+    let table = json!({ "results": rows });
     match worker
         .store
-        .complete(&id, &job.lease_token, &result_json(&rows))
+        .complete_round(&id, &job.lease_token, &table)
         .await
     {
-        Ok(true) => tracing::info!(job_id = %id, rows = rows.len(), "comparison completed"),
+        Ok(true) => tracing::info!(job_id = %id, rows = rows_len(&table), "comparison completed"),
         Ok(false) => tracing::warn!(job_id = %id, "comparison lease lost at completion"),
         Err(e) => tracing::error!(job_id = %id, error = %e, "storing the comparison failed"),
     }
     worker.hub.notify_changed();
+}
+
+fn rows_len(table: &serde_json::Value) -> usize {
+    table["results"].as_array().map_or(0, Vec::len)
 }

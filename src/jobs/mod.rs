@@ -5,12 +5,15 @@
 //!   the number of episode workers bounds how many simulate at once, and the
 //!   queue capacity (checked in the same transaction as the insert) bounds
 //!   how many wait.
-//! * **Tuning jobs** run generation by generation on one shared rayon pool
-//!   sized to the machine.
-//! * **Comparisons** run every (controller, scenario, seed) episode of their
-//!   table on that same pool, one scenario at a time.
-//! * A **reaper** requeues jobs whose lease expired (a killed server's), at
-//!   startup and every half lease.
+//! * **Tuning jobs** run generation by generation; the worker holding the
+//!   job coordinates, and each generation's fitness evaluations are work
+//!   chunks (`chunks.rs`) that the **chunk workers** of every process on the
+//!   database claim and evaluate on their process's rayon pool.
+//! * **Comparisons** fan out the same way, one chunk per (controller,
+//!   scenario) cell.
+//! * A **reaper** requeues jobs whose lease expired (a killed server's) and
+//!   puts chunks whose lease expired back to pending, at startup and every
+//!   half lease.
 //! * The [`Hub`] wakes streams and idle workers; the store stays the source
 //!   of truth.
 //!
@@ -18,6 +21,7 @@
 //! point and are handed back to the queue (resumable), and
 //! [`Workers::join`] returns once all of them have.
 
+mod chunks;
 mod comparison;
 mod episode;
 mod hub;
@@ -55,6 +59,8 @@ pub(crate) struct Worker {
     pub(crate) lease: Duration,
     pub(crate) shutdown: CancellationToken,
     pub(crate) name: String,
+    /// Genomes per work chunk of the generations this process coordinates.
+    pub(crate) chunk_genomes: usize,
 }
 
 impl Worker {
@@ -125,6 +131,7 @@ impl Workers {
             Ok(n) => tracing::info!(jobs = n, "requeued jobs whose lease expired"),
             Err(e) => tracing::warn!(error = %e, "initial reap failed"),
         }
+        reap_chunks(&store).await;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(limits.tuning_threads.max(1))
             .thread_name(|i| format!("culdesac-ga-{i}"))
@@ -136,6 +143,7 @@ impl Workers {
             lease: limits.lease,
             shutdown,
             name: String::new(),
+            chunk_genomes: limits.chunk_genomes.max(1),
         };
         let process = uuid::Uuid::new_v4().simple().to_string();
         let mut tasks = JoinSet::new();
@@ -151,6 +159,19 @@ impl Workers {
                 };
                 tasks.spawn(claim_loop(worker, kind));
             }
+        }
+        if limits.chunk_workers == 0 && limits.tuning_workers + limits.comparison_workers > 0 {
+            tracing::warn!(
+                "this process coordinates tuning jobs and comparisons but evaluates no work \
+                 chunk (--chunk-workers 0): another process on the database must"
+            );
+        }
+        for i in 0..limits.chunk_workers {
+            let worker = Worker {
+                name: format!("{}-chunk-{i}", &process[..8]),
+                ..base.clone()
+            };
+            tasks.spawn(chunks::chunk_loop(worker));
         }
         tasks.spawn(reap_loop(base));
         Ok(Workers {
@@ -221,6 +242,36 @@ async fn reap_loop(worker: Worker) {
                 worker.hub.notify_queued();
             }
             Err(e) => tracing::warn!(error = %e, "reap failed"),
+        }
+        if reap_chunks(&worker.store).await {
+            worker.hub.notify_queued();
+        }
+    }
+}
+
+/// The reaper's share for work chunks; `true` if chunks became claimable
+/// again (or jobs failed), so idle workers should look.
+async fn reap_chunks(store: &Store) -> bool {
+    match store.reap_expired_chunks().await {
+        Ok(reap) => {
+            if reap.reclaimed > 0 {
+                crate::metrics::work_chunks("reclaimed", reap.reclaimed);
+                tracing::info!(
+                    chunks = reap.reclaimed,
+                    "reclaimed work chunks whose lease expired"
+                );
+            }
+            if reap.failed_jobs > 0 {
+                tracing::warn!(
+                    jobs = reap.failed_jobs,
+                    "failed jobs whose work chunk kept losing its workers"
+                );
+            }
+            reap.reclaimed > 0 || reap.failed_jobs > 0
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, "chunk reap failed");
+            false
         }
     }
 }

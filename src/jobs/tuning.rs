@@ -1,6 +1,21 @@
-//! Tuning jobs: the GA one generation at a time on the shared rayon pool,
-//! each completed generation stored atomically (event, checkpoint, progress)
-//! before the next starts.
+//! Tuning jobs: the GA one generation at a time, each generation's fitness
+//! evaluations fanned out as work chunks that the chunk workers of every
+//! process evaluate (`chunks.rs`), each completed generation stored
+//! atomically (event, checkpoint, progress, and the chunks deleted) before
+//! the next starts.
+//!
+//! The worker that claimed the job is the generation's coordinator:
+//! `Ga::plan` gives the genomes, split into chunks of `--chunk-genomes` in
+//! order; when every chunk's fitness values are in, `Ga::reduce` completes
+//! the generation — the same three parts that `Ga::step` is in one process,
+//! so the result does not depend on how many workers evaluated the chunks.
+//!
+//! A coordinator that dies mid-generation: the job's lease expires, the
+//! reaper requeues it, the next claimer resumes from the last checkpoint,
+//! plans the same genomes and publishes the same chunks again; those
+//! already done (or still being evaluated by a live worker) are **reused**,
+//! not recomputed (their input is the same text; a different chunk size
+//! resets them). Either way the values are bit for bit the same.
 //!
 //! That is what makes a killed server's job resumable with the same answer:
 //! the GA state after generation `g` is a plain value, a claim hands back the
@@ -8,16 +23,16 @@
 //! uninterrupted run gives (`ga`'s determinism contract). A generation cut
 //! short (cancel, shutdown, kill) is discarded, never half-stored.
 
-use std::sync::Arc;
-
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use super::chunks::{Round, wait_round};
 use super::keeper::StopReason;
 use super::{Worker, finish_stopped};
-use crate::ga::{GaState, GenerationStats, StepError};
+use crate::ga::{GaState, GenerationStats};
 use crate::nav::ControllerConfig;
 use crate::scenario::ScenarioSpec;
+use crate::store::ChunkState;
 use crate::store::{ClaimedJob, NewController};
 use crate::tuning::{Tuning, TuningConfig, from_genome};
 
@@ -118,51 +133,73 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let keeper = worker.keep_lease(&job);
     let flags = keeper.flags();
     let Tuning { ga, fitness } = tuning;
-    let fitness = fitness.with_cancel(Arc::clone(&flags.stop));
-    let shared = Arc::new((ga, fitness));
     let generations = payload.config.generations;
-    // For the metrics: what this attempt has counted so far.
-    let mut steps_counted = 0u64;
-    let mut evaluations_counted = state.latest().map_or(0, |latest| latest.evaluations);
+    let chunk_genomes = worker.chunk_genomes.max(1);
 
-    while !shared.0.is_finished(&state) {
+    while !ga.is_finished(&state) {
         if flags.should_stop() {
             break;
         }
-        let (shared2, pool, stop) = (
-            Arc::clone(&shared),
-            Arc::clone(&worker.pool),
-            Arc::clone(&flags.stop),
-        );
-        let stepped = tokio::task::spawn_blocking(move || {
-            let (ga, fitness) = &*shared2;
-            let result = ga.step(&mut state, fitness, &pool, &*stop).cloned();
-            (state, result)
-        })
-        .await;
-        let (next, result) = match stepped {
-            Ok(done) => done,
-            Err(e) => {
-                keeper.stop();
-                return worker
-                    .fail(&job, &format!("a generation panicked: {e}"))
-                    .await;
-            }
-        };
-        state = next;
-        let steps = shared.1.steps_simulated();
-        crate::metrics::simulated_steps("tuning", steps - steps_counted);
-        steps_counted = steps;
-        let stats = match result {
-            Ok(stats) => stats,
-            Err(StepError::Cancelled) => break,
+        let plan = match ga.plan(&state) {
+            Ok(plan) => plan,
             Err(e) => {
                 keeper.stop();
                 return worker.fail(&job, &format!("the GA failed: {e}")).await;
             }
         };
-        crate::metrics::tuning_evaluations(stats.evaluations.saturating_sub(evaluations_counted));
-        evaluations_counted = stats.evaluations;
+        let generation = plan.generation();
+        let inputs: Vec<Value> = plan
+            .genomes()
+            .chunks(chunk_genomes)
+            .enumerate()
+            .map(|(i, genomes)| json!({ "first": i * chunk_genomes, "genomes": genomes }))
+            .collect();
+        match worker
+            .store
+            .publish_chunks(&id, &job.lease_token, generation as u64, &inputs)
+            .await
+        {
+            Ok(Some(reused)) => {
+                if reused > 0 {
+                    tracing::info!(job_id = %id, generation, chunks = reused, "reusing chunks already evaluated");
+                }
+                worker.hub.notify_queued();
+            }
+            Ok(None) => {
+                flags.lease_lost();
+                break;
+            }
+            Err(e) => {
+                keeper.stop();
+                return worker
+                    .fail(&job, &format!("storing work chunks failed: {e}"))
+                    .await;
+            }
+        }
+        let chunks = match wait_round(worker, &id, generation as u64, inputs.len(), &flags).await {
+            Ok(Round::Done(chunks)) => chunks,
+            Ok(Round::Stopped) => break,
+            Err(e) => {
+                keeper.stop();
+                return worker
+                    .fail(&job, &format!("reading work chunks failed: {e}"))
+                    .await;
+            }
+        };
+        let scores = match scores_of(&chunks, &inputs) {
+            Ok(scores) => scores,
+            Err(e) => {
+                keeper.stop();
+                return worker.fail(&job, &e).await;
+            }
+        };
+        let stats = match ga.reduce(&mut state, plan, &scores) {
+            Ok(stats) => stats.clone(),
+            Err(e) => {
+                keeper.stop();
+                return worker.fail(&job, &format!("the GA failed: {e}")).await;
+            }
+        };
         let saved = match serde_json::to_value(&state) {
             Ok(v) => v,
             Err(e) => {
@@ -201,7 +238,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     }
     keeper.stop();
 
-    if !shared.0.is_finished(&state) || flags.reason() == Some(StopReason::LeaseLost) {
+    if !ga.is_finished(&state) || flags.reason() == Some(StopReason::LeaseLost) {
         return finish_stopped(worker, &job, flags.reason()).await;
     }
     let Some(outcome) = state.outcome() else {
@@ -209,7 +246,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             .fail(&job, "the GA finished without a generation")
             .await;
     };
-    let params = match from_genome(&outcome.best_genome, shared.1.base()) {
+    let params = match from_genome(&outcome.best_genome, fitness.base()) {
         Ok(p) => ControllerConfig::GeneticFuzzy(p).params_json(),
         Err(e) => {
             return worker
@@ -240,4 +277,29 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         Err(e) => tracing::error!(job_id = %id, error = %e, "storing the tuning result failed"),
     }
     worker.hub.notify_changed();
+}
+
+/// The fitness of every planned genome, from the chunks' results in index
+/// order (each `{"fitness": [...]}` as long as its input's genomes).
+fn scores_of(chunks: &[ChunkState], inputs: &[Value]) -> Result<Vec<f64>, String> {
+    let mut scores = Vec::new();
+    for (chunk, input) in chunks.iter().zip(inputs) {
+        let wanted = input["genomes"].as_array().map_or(0, Vec::len);
+        let part: Vec<f64> = chunk
+            .result
+            .as_ref()
+            .map(|r| serde_json::from_value(r["fitness"].clone()))
+            .transpose()
+            .map_err(|e| format!("unreadable result of chunk {}: {e}", chunk.index))?
+            .unwrap_or_default();
+        if part.len() != wanted {
+            return Err(format!(
+                "chunk {} holds {} fitness values for {wanted} genomes",
+                chunk.index,
+                part.len()
+            ));
+        }
+        scores.extend(part);
+    }
+    Ok(scores)
 }

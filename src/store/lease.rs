@@ -235,7 +235,8 @@ impl Store {
 
     /// Stores one finished GA generation atomically: appends `event` to the
     /// job's event log (type `"generation"`), replaces the checkpoint with
-    /// `state` and the progress with `progress`. Returns the event's sequence
+    /// `state` and the progress with `progress`, and deletes the job's work
+    /// chunks (the generation's evaluations, now reduced). Returns the event's sequence
     /// number, or `None` (and stores nothing) if the lease is lost.
     pub async fn checkpoint_generation(
         &self,
@@ -285,6 +286,11 @@ impl Store {
             .bind(&now)
             .execute(&mut *tx)
             .await?;
+            // The generation is stored: its work chunks (chunks.rs) are spent.
+            sqlx::query("DELETE FROM work_chunks WHERE job_id = $1")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
             tx.commit().await?;
             Ok(Some(seq))
         })

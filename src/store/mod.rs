@@ -13,8 +13,9 @@
 //!   possible (below) and keeps every multi-row change reviewable here.
 //! * **No half-written rows.** A change that touches more than one row (claim
 //!   plus discarding an old attempt's chunks, a GA generation's event plus
-//!   checkpoint plus progress, a finished tuning run plus its controller, a
-//!   chunk plus the trajectory summary) runs in one transaction. A process
+//!   checkpoint plus progress plus deleting the generation's work chunks, a
+//!   finished tuning run plus its controller, a trajectory chunk plus the
+//!   trajectory summary) runs in one transaction. A process
 //!   killed part-way leaves the state from before the transaction.
 //! * **Read-then-write transactions start with `BEGIN IMMEDIATE`** on SQLite
 //!   (on PostgreSQL: `BEGIN` and row locks, see "Two backends"), which takes
@@ -25,7 +26,8 @@
 //! * **The lease token guards every write a worker makes.** A claim stores a
 //!   fresh random token; heartbeat, checkpoint, chunk append, completion,
 //!   failure and cancel acknowledgement all match `id AND lease_token AND
-//!   status = 'running'`. Once the reaper has requeued a job (its lease expired)
+//!   status = 'running'`; a work chunk's writes (`chunks.rs`) match the
+//!   chunk's own lease token the same way. Once the reaper has requeued a job (its lease expired)
 //!   the old token matches nothing, so a worker that was presumed dead cannot
 //!   overwrite the new owner's work. An expired lease that has not been reaped
 //!   yet is still held: the reaper, not the clock, takes a lease away.
@@ -91,9 +93,10 @@
 //!   IMMEDIATE`; a read-then-write transaction locks the rows it reads with
 //!   `SELECT … FOR UPDATE` (the job row before a chunk append or an event
 //!   insert, so their numbers stay gapless and unique).
-//! * **Claims** add `FOR UPDATE SKIP LOCKED` to the inner `SELECT`: many
-//!   worker processes claim concurrently, each skipping rows another claimer
-//!   holds, and none waits.
+//! * **Claims** add `FOR UPDATE SKIP LOCKED` to the inner `SELECT` (of jobs,
+//!   and `FOR UPDATE OF c SKIP LOCKED` of work chunks): many worker
+//!   processes claim concurrently, each skipping rows another claimer holds,
+//!   and none waits.
 //! * **Admissions** (and idempotent enqueues) take a transaction-scoped
 //!   advisory lock, `pg_advisory_xact_lock`, first. Counting usage and then
 //!   inserting is only exact if no other admission runs in between; SQLite's
@@ -157,6 +160,7 @@ macro_rules! lock_inserts {
 }
 
 mod admission;
+mod chunks;
 pub(crate) mod clock;
 pub(crate) mod controllers;
 mod deletion;
@@ -181,6 +185,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 use sqlx::{Row, SqlitePool};
 
 pub use admission::{Admission, Admitted, Quota, QuotaRefusal, QuotaScope, Quotas, Usage};
+pub use chunks::{ChunkKey, ChunkReap, ChunkState, ClaimedChunk, MAX_CHUNK_ATTEMPTS};
 pub use controllers::{ControllerRecord, NewController};
 pub use deletion::Removal;
 pub use error::StoreError;

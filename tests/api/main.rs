@@ -16,6 +16,7 @@ mod contract;
 mod controllers;
 mod episodes;
 mod errors;
+mod fanout;
 mod health;
 mod import;
 mod metrics;

@@ -289,6 +289,7 @@ const FAMILIES: &[&str] = &[
     "culdesac_jobs",
     "culdesac_simulated_steps_total",
     "culdesac_tuning_evaluations_total",
+    "culdesac_work_chunks_total",
     "culdesac_admissions_refused_total",
     "culdesac_db_wait_seconds",
     "culdesac_build_info",

@@ -17,8 +17,8 @@ use crate::helpers::*;
 use crate::pg::PgDatabase;
 
 /// A child process of the built binary, killed if the test ends early.
-struct Proc {
-    child: Child,
+pub(crate) struct Proc {
+    pub(crate) child: Child,
 }
 
 impl Drop for Proc {
@@ -29,7 +29,7 @@ impl Drop for Proc {
 
 /// Starts `culdesac <args>` and returns it with the address printed on the
 /// stdout line that starts with `prefix`.
-async fn start(args: &[&str], prefix: &str, log: &std::path::Path) -> (Proc, String) {
+pub(crate) async fn start(args: &[&str], prefix: &str, log: &std::path::Path) -> (Proc, String) {
     let log = std::fs::File::create(log).unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_culdesac"))
         .args(args)
@@ -54,7 +54,11 @@ async fn start(args: &[&str], prefix: &str, log: &std::path::Path) -> (Proc, Str
     (Proc { child }, addr)
 }
 
-async fn sse(client: &reqwest::Client, url: &str, last_event_id: Option<&str>) -> Vec<SseEvent> {
+pub(crate) async fn sse(
+    client: &reqwest::Client,
+    url: &str,
+    last_event_id: Option<&str>,
+) -> Vec<SseEvent> {
     let mut request = client.get(url).header("accept", "text/event-stream");
     if let Some(id) = last_event_id {
         request = request.header("last-event-id", id);
