@@ -394,6 +394,108 @@ async fn a_completed_round_deletes_its_chunks_with_the_result(place: Place) {
     assert_eq!(job.result, Some(json!({ "results": [1, 2] })));
 }
 
+async fn a_completed_chunk_written_twice_keeps_its_first_result(place: Place) {
+    let store = place.open().await;
+    let (id, token) = running_job(&store, JobKind::Tuning).await;
+    store
+        .publish_chunks(&id, &token, 0, &inputs(1))
+        .await
+        .unwrap();
+    let chunk = store.claim_chunk("w", LONG).await.unwrap().unwrap();
+    let first = json!({ "fitness": [1.25] });
+    assert!(
+        store
+            .complete_chunk(&chunk.key, &chunk.lease_token, &first, "w")
+            .await
+            .unwrap()
+    );
+    // The same worker retrying its write (a lost answer), with the same or
+    // another value: the chunk is done, nothing lands a second time.
+    for again in [first.clone(), json!({ "fitness": [9.0] })] {
+        assert!(
+            !store
+                .complete_chunk(&chunk.key, &chunk.lease_token, &again, "w")
+                .await
+                .unwrap()
+        );
+    }
+    assert!(
+        !store
+            .release_chunk(&chunk.key, &chunk.lease_token, false)
+            .await
+            .unwrap(),
+        "a done chunk is not handed back"
+    );
+    assert!(store.claim_chunk("other", LONG).await.unwrap().is_none());
+    let round = store.round_chunks(&id, 0).await.unwrap();
+    assert_eq!(round[0].result, Some(first));
+    assert_eq!(round[0].done_by.as_deref(), Some("w"));
+}
+
+async fn a_chunk_handed_back_on_shutdown_costs_no_attempt_and_one_that_keeps_failing_fails_its_job(
+    place: Place,
+) {
+    let store = place.open().await;
+    let (id, token) = running_job(&store, JobKind::Tuning).await;
+    store
+        .publish_chunks(&id, &token, 0, &inputs(1))
+        .await
+        .unwrap();
+    // Graceful hand-backs, as many as you like: each claim is attempt 1.
+    for _ in 0..MAX_CHUNK_ATTEMPTS + 1 {
+        let chunk = store.claim_chunk("w", LONG).await.unwrap().unwrap();
+        assert_eq!(chunk.attempt, 1);
+        assert!(
+            store
+                .release_chunk(&chunk.key, &chunk.lease_token, false)
+                .await
+                .unwrap()
+        );
+    }
+    assert_eq!(store.reap_expired_chunks().await.unwrap().failed_jobs, 0);
+    // Failed evaluations count: the reaper gives up after the last.
+    for attempt in 1..=MAX_CHUNK_ATTEMPTS {
+        let chunk = store.claim_chunk("w", LONG).await.unwrap().unwrap();
+        assert_eq!(chunk.attempt, attempt);
+        assert!(
+            store
+                .release_chunk(&chunk.key, &chunk.lease_token, true)
+                .await
+                .unwrap()
+        );
+        let reap = store.reap_expired_chunks().await.unwrap();
+        let failed = u64::from(attempt == MAX_CHUNK_ATTEMPTS);
+        assert_eq!((reap.reclaimed, reap.failed_jobs), (0, failed));
+    }
+    let job = store.get_job(&id).await.unwrap().unwrap();
+    assert_eq!(job.status, JobStatus::Failed);
+    assert!(job.error.unwrap_or_default().contains("work chunk"));
+    assert!(store.round_chunks(&id, 0).await.unwrap().is_empty());
+}
+
+async fn deleting_a_finished_job_deletes_its_chunks(place: Place) {
+    let store = place.open().await;
+    let (id, token) = running_job(&store, JobKind::Comparison).await;
+    store
+        .publish_chunks(&id, &token, 0, &inputs(3))
+        .await
+        .unwrap();
+    store.claim_chunk("w", LONG).await.unwrap().unwrap();
+    store.request_cancel(&id).await.unwrap();
+    assert!(store.acknowledge_cancel(&id, &token).await.unwrap());
+    // Before any reaper ran: the chunks go with the job (ON DELETE CASCADE).
+    assert_eq!(store.round_chunks(&id, 0).await.unwrap().len(), 3);
+    assert_eq!(
+        store.delete_job(JobKind::Comparison, &id).await.unwrap(),
+        culdesac::store::Removal::Removed
+    );
+    assert!(store.round_chunks(&id, 0).await.unwrap().is_empty());
+    assert_eq!(
+        store.reap_expired_chunks().await.unwrap(),
+        Default::default()
+    );
+}
+
 macro_rules! on_both_backends {
     ($($test:ident),* $(,)?) => {
         /// Every test above on a SQLite file.
@@ -424,6 +526,9 @@ macro_rules! on_both_backends {
 
 on_both_backends!(
     publishing_is_guarded_by_the_jobs_lease_and_each_chunk_is_claimed_once,
+    a_completed_chunk_written_twice_keeps_its_first_result,
+    a_chunk_handed_back_on_shutdown_costs_no_attempt_and_one_that_keeps_failing_fails_its_job,
+    deleting_a_finished_job_deletes_its_chunks,
     concurrent_chunk_claimers_never_share_a_chunk,
     an_expired_chunk_lease_is_reclaimed_and_the_stale_token_can_no_longer_write,
     a_chunk_that_keeps_losing_its_workers_fails_its_job,

@@ -47,10 +47,10 @@ use crate::tuning::{NavigationFitness, Tuning};
 /// evaluations poll.
 enum Evaluator {
     Tuning {
-        fitness: NavigationFitness,
+        fitness: Box<NavigationFitness>,
         stop: Arc<AtomicBool>,
     },
-    Comparison(Box<super::comparison::Built>, Vec<u64>, u64),
+    Comparison(super::comparison::Built, Vec<u64>, u64),
 }
 
 /// Builds what evaluates chunks of a job with `payload`.
@@ -69,7 +69,7 @@ fn evaluator(kind: JobKind, payload: &Value) -> Result<Evaluator, String> {
                 .map_err(|e| format!("invalid configuration: {e}"))?;
             let stop = Arc::new(AtomicBool::new(false));
             Ok(Evaluator::Tuning {
-                fitness: tuning.fitness.with_cancel(Arc::clone(&stop)),
+                fitness: Box::new(tuning.fitness.with_cancel(Arc::clone(&stop))),
                 stop,
             })
         }
@@ -78,7 +78,7 @@ fn evaluator(kind: JobKind, payload: &Value) -> Result<Evaluator, String> {
                 .map_err(|e| format!("unreadable payload: {e}"))?;
             let built = super::comparison::build(&payload)?;
             Ok(Evaluator::Comparison(
-                Box::new(built),
+                built,
                 payload.seeds,
                 payload.max_steps,
             ))
@@ -101,7 +101,7 @@ fn evaluate_chunk(
             let genomes: Vec<Vec<f64>> = serde_json::from_value(input["genomes"].clone())
                 .map_err(|e| format!("unreadable chunk input: {e}"))?;
             let before = fitness.steps_simulated();
-            let scores = evaluate(&genomes, fitness, pool, stop);
+            let scores = evaluate(&genomes, &**fitness, pool, stop);
             crate::metrics::simulated_steps("tuning", fitness.steps_simulated() - before);
             Ok(scores.map(|scores| {
                 crate::metrics::tuning_evaluations(scores.len() as u64);
@@ -109,7 +109,7 @@ fn evaluate_chunk(
             }))
         }
         Evaluator::Comparison(built, seeds, max_steps) => {
-            let (scenarios, controllers) = &**built;
+            let (scenarios, controllers) = built;
             let index = |field: &str, len: usize| {
                 input[field]
                     .as_u64()
@@ -158,10 +158,7 @@ pub(super) async fn chunk_loop(worker: Worker) {
                         // The coordinator builds the same payload first and
                         // fails the job; hand the chunk back meanwhile.
                         tracing::warn!(job_id = %chunk.key.job_id, error = %e, "cannot evaluate chunk");
-                        let _ = worker
-                            .store
-                            .release_chunk(&chunk.key, &chunk.lease_token)
-                            .await;
+                        release(&worker, &chunk.key, &chunk.lease_token, true).await;
                         sleep_or_shutdown(&worker, IDLE_POLL).await;
                     }
                 }
@@ -203,7 +200,9 @@ async fn run_chunk(worker: &Worker, chunk: ClaimedChunk, evaluator: Arc<Evaluato
         attempt,
         ..
     } = chunk;
-    tracing::debug!(job_id = %key.job_id, round = key.round, chunk = key.index, attempt, "chunk claimed");
+    // At info, like episodes' "started"/"completed": what an operator (and
+    // the multi-host test) reads to see which worker held which chunk.
+    tracing::info!(job_id = %key.job_id, round = key.round, chunk = key.index, attempt, "chunk claimed");
     let stop = match &*evaluator {
         Evaluator::Tuning { stop, .. } => Arc::clone(stop),
         Evaluator::Comparison(..) => Arc::new(AtomicBool::new(false)),
@@ -234,10 +233,11 @@ async fn run_chunk(worker: &Worker, chunk: ClaimedChunk, evaluator: Arc<Evaluato
             {
                 Ok(true) => {
                     crate::metrics::work_chunks("completed", 1);
+                    tracing::info!(job_id = %key.job_id, round = key.round, chunk = key.index, "chunk completed");
                     worker.hub.notify_changed();
                 }
                 Ok(false) => {
-                    tracing::info!(job_id = %key.job_id, chunk = key.index, "chunk lease lost at completion")
+                    tracing::info!(job_id = %key.job_id, round = key.round, chunk = key.index, "chunk lease lost at completion")
                 }
                 Err(e) => {
                     tracing::warn!(job_id = %key.job_id, error = %e, "storing a chunk failed")
@@ -245,25 +245,28 @@ async fn run_chunk(worker: &Worker, chunk: ClaimedChunk, evaluator: Arc<Evaluato
             }
         }
         (Ok(Ok(_)), Some(ChunkStop::Lost)) => {
-            tracing::info!(job_id = %key.job_id, chunk = key.index, "chunk lease lost or job stopped");
+            tracing::info!(job_id = %key.job_id, round = key.round, chunk = key.index, "chunk lease lost or job stopped");
+            // Still ours if the job was cancelled: hand it back (the reaper
+            // drops it with the job); a reaped lease matches nothing.
+            release(worker, &key, &lease_token, false).await;
         }
-        (Ok(Ok(None)), _) => release(worker, &key, &lease_token).await,
+        (Ok(Ok(None)), _) => release(worker, &key, &lease_token, false).await,
         (Ok(Err(e)), _) => {
-            tracing::error!(job_id = %key.job_id, chunk = key.index, error = %e, "chunk failed");
-            release(worker, &key, &lease_token).await;
+            tracing::error!(job_id = %key.job_id, round = key.round, chunk = key.index, error = %e, "chunk failed");
+            release(worker, &key, &lease_token, true).await;
             sleep_or_shutdown(worker, IDLE_POLL).await;
         }
         (Err(e), _) => {
-            tracing::error!(job_id = %key.job_id, chunk = key.index, error = %e, "chunk panicked");
-            release(worker, &key, &lease_token).await;
+            tracing::error!(job_id = %key.job_id, round = key.round, chunk = key.index, error = %e, "chunk panicked");
+            release(worker, &key, &lease_token, true).await;
             sleep_or_shutdown(worker, IDLE_POLL).await;
         }
     }
 }
 
 /// Hands a chunk back for another worker (a shutdown, a failure).
-async fn release(worker: &Worker, key: &ChunkKey, token: &LeaseToken) {
-    match worker.store.release_chunk(key, token).await {
+async fn release(worker: &Worker, key: &ChunkKey, token: &LeaseToken, failed: bool) {
+    match worker.store.release_chunk(key, token, failed).await {
         Ok(true) => {
             crate::metrics::work_chunks("released", 1);
             worker.hub.notify_queued();

@@ -26,8 +26,9 @@
 //!
 //! [`Store::reap_expired_chunks`] (run by every process's reaper) puts a
 //! chunk whose lease ran out back to `pending`, fails the job of a chunk
-//! whose lease has run out [`MAX_CHUNK_ATTEMPTS`] times (a chunk that kills
-//! every worker that takes it), and deletes the chunks of finished jobs.
+//! that [`MAX_CHUNK_ATTEMPTS`] claims lost (its lease ran out) or failed to
+//! evaluate (a chunk that kills, or defeats, every worker that takes it),
+//! and deletes the chunks of finished jobs.
 //!
 //! A coordinator that takes a job over (the previous one died) publishes
 //! the same round again: a chunk whose input is the same text is **kept**,
@@ -128,15 +129,15 @@ macro_rules! fail_chunk_jobs_sql {
     ($attempts:literal) => {
         concat!(
             "UPDATE jobs SET status = 'failed', lease_token = NULL, lease_expires_at = NULL,
-                 error = 'a work chunk''s lease expired on ",
+                 error = 'a work chunk was lost or failed on ",
             $attempts,
-            " claims (its workers presumed dead); giving up',
+            " claims (its workers died or could not evaluate it); giving up',
                  finished_at = $1, updated_at = $1
              WHERE status IN ('queued', 'running') AND id IN (
                  SELECT job_id FROM work_chunks
-                 WHERE status = 'running' AND lease_expires_at < $1 AND attempts >= ",
+                 WHERE attempts >= ",
             $attempts,
-            ")"
+            " AND (status = 'pending' OR (status = 'running' AND lease_expires_at < $1)))"
         )
     };
 }
@@ -203,8 +204,8 @@ impl Store {
                      VALUES ($1, $2, $3, $4, 'pending', $5, $5)
                      ON CONFLICT (job_id, round, chunk_index) DO UPDATE SET
                          input = excluded.input, status = 'pending', lease_token = NULL,
-                         lease_owner = NULL, lease_expires_at = NULL, result = NULL,
-                         done_by = NULL, created_at = excluded.created_at,
+                         lease_owner = NULL, lease_expires_at = NULL, attempts = 0,
+                         result = NULL, done_by = NULL, created_at = excluded.created_at,
                          updated_at = excluded.updated_at
                      WHERE work_chunks.input <> excluded.input",
                 )
@@ -352,18 +353,23 @@ impl Store {
         Ok(done == 1)
     }
 
-    /// Hands a chunk back (`pending`) at once, e.g. on a graceful shutdown,
-    /// so another worker takes it without waiting for the lease. `false` if
-    /// the lease is lost.
+    /// Hands a chunk back (`pending`) at once so another worker takes it
+    /// without waiting for the lease. A chunk handed back on a graceful
+    /// shutdown or a cancel is not `failed`: that claim does not count
+    /// among its attempts. One whose evaluation failed is: after
+    /// [`MAX_CHUNK_ATTEMPTS`] such claims (or lost leases) the reaper fails
+    /// its job instead of letting workers retry it forever. `false` if the
+    /// lease is lost.
     pub async fn release_chunk(
         &self,
         key: &ChunkKey,
         token: &LeaseToken,
+        failed: bool,
     ) -> Result<bool, StoreError> {
         let done = with_pool!(self, pool => {
             sqlx::query(sqlx::AssertSqlSafe(format!(
                 "UPDATE work_chunks SET status = 'pending', lease_token = NULL, lease_owner = NULL,
-                     lease_expires_at = NULL, updated_at = $5
+                     lease_expires_at = NULL, attempts = attempts - $6, updated_at = $5
                  WHERE {KEY} AND lease_token = $4 AND status = 'running'"
             )))
             .bind(&key.job_id)
@@ -371,6 +377,7 @@ impl Store {
             .bind(i64::from(key.index))
             .bind(token.as_str())
             .bind(clock::now())
+            .bind(if failed { 0_i64 } else { 1_i64 })
             .execute(pool)
             .await?
             .rows_affected()
@@ -443,7 +450,8 @@ impl Store {
     }
 
     /// The reaper's share for chunks, in one transaction: fails the jobs of
-    /// chunks whose lease ran out on their [`MAX_CHUNK_ATTEMPTS`]th claim,
+    /// chunks whose [`MAX_CHUNK_ATTEMPTS`]th claim was lost (its lease ran
+    /// out) or failed,
     /// puts every other chunk whose lease ran out back to `pending` (to be
     /// claimed again), and deletes the chunks of finished jobs (a cancelled
     /// job's, a failed one's). Any number of processes may run it at once.
@@ -455,9 +463,11 @@ impl Store {
             let any: bool = sqlx::query_scalar(
                 "SELECT EXISTS (SELECT 1 FROM work_chunks c LEFT JOIN jobs j ON j.id = c.job_id
                                 WHERE (c.status = 'running' AND c.lease_expires_at < $1)
+                                   OR (c.status = 'pending' AND c.attempts >= $2)
                                    OR j.status NOT IN ('queued', 'running'))",
             )
             .bind(&now)
+            .bind(i64::from(MAX_CHUNK_ATTEMPTS))
             .fetch_one(pool)
             .await?;
             if !any {
