@@ -162,7 +162,8 @@ def cli_tuning(args, config):
     """The same GA with no store and no scheduling: `culdesac tune --threads 1`.
 
     Returns the gaps between its generations (from its `generation k/G` lines on
-    stderr, timed as they arrive), as `generation_gaps` does for a worker."""
+    stderr, timed as they arrive), as `generation_gaps` does for a worker, and
+    the CPU seconds it used."""
     out = os.path.join(args.work, f"cli-{uuid.uuid4().hex[:8]}.json")
     argv = [args.bin, "tune", "--builtin", ",".join(config["scenario_ids"]),
             "--population", str(config["population"]), "--generations", str(config["generations"]),
@@ -170,9 +171,18 @@ def cli_tuning(args, config):
             "--max-steps", str(config["max_steps"]), "--out", out, "--threads", "1"]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     stamps = [time.perf_counter() for line in proc.stderr if line.startswith("generation ")]
-    if proc.wait() != 0:
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
         sys.exit(f"{' '.join(argv)} failed")
-    return [b - a for a, b in zip(stamps, stamps[1:])]
+    return [b - a for a, b in zip(stamps, stamps[1:])], usage.ru_utime + usage.ru_stime
+
+
+def cpu_seconds(pid):
+    """User plus system CPU time a running process has used (/proc/PID/stat)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def generation_gaps(procs, job_id):
@@ -201,10 +211,13 @@ def main():
     parser.add_argument("--tuning-threads", type=int, default=1, help="per worker process")
     parser.add_argument("--episode-workers", type=int, default=2, help="per worker process")
     parser.add_argument("--chunk-genomes", type=int)
+    parser.add_argument("--repeat", type=int, help="runs of each measurement; the best is kept (default 3, --quick 1)")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
     args.bin = os.path.abspath(args.bin)
     counts = [int(n) for n in args.workers.split(",")]
+    kinds = args.backends.split(",")
+    args.repeat = args.repeat or (1 if args.quick else 3)
     if args.quick:
         counts = counts[:2]
     config, jobs, episodes = workload(args.quick)
@@ -219,29 +232,36 @@ def main():
     per_generation = 1 if args.chunk_genomes is None else math.ceil(config["population"] / args.chunk_genomes)
     unit = "generation" if args.chunk_genomes is None else f"chunk of {args.chunk_genomes} genomes"
 
-    rows, overheads = [], []
+    rows, overheads = {}, {}
     with tempfile.TemporaryDirectory(prefix="culdesac-scaling.") as work:
         args.work = work
-        cli_gaps = cli_tuning(args, config)
-        for kind in args.backends.split(","):
+        cli = [cli_tuning(args, config) for _ in range(args.repeat)]
+        cli_gap, cli_cpu = min(mean(g) for g, _ in cli), min(c for _, c in cli)
+        for kind in kinds:
             backend = Backend(kind, work, args.postgres)
             try:
                 for n in counts:
-                    label = f"{kind}-{n}"
-                    cluster = Cluster(args, backend.fresh(), n, label)
+                    cluster = Cluster(args, backend.fresh(), n, f"{kind}-{n}")
+                    workers = cluster.procs[1:]
+                    best = [0.0, 0.0, 0.0]
                     try:
-                        one = tuning_run(cluster.api, config, 1)
-                        many = tuning_run(cluster.api, config, jobs) if jobs > 1 else one
-                        eps = episode_run(cluster.api, episodes)
+                        for _ in range(args.repeat):
+                            cpu = sum(cpu_seconds(w.pid) for w in workers)
+                            one = tuning_run(cluster.api, config, 1)
+                            cpu = sum(cpu_seconds(w.pid) for w in workers) - cpu
+                            many = tuning_run(cluster.api, config, jobs) if jobs > 1 else one
+                            eps = episode_run(cluster.api, episodes)
+                            rates = [one[0] / one[1], many[0] / many[1], eps[0] / eps[1]]
+                            best = [max(b, r) for b, r in zip(best, rates)]
+                            if n == 1:
+                                gap = mean(generation_gaps(workers, one[3]))
+                                old = overheads.get(kind, (math.inf, math.inf, math.inf))
+                                overheads[kind] = (min(old[0], gap), min(old[1], cpu), min(old[2], one[2]))
                     finally:
                         cluster.stop()
-                    gaps = generation_gaps(cluster.procs, one[3])
-                    rows.append((kind, n, one, many, eps))
-                    print(f"  {kind}, {n} workers: tuning 1 job {one[0] / one[1]:.0f} evals/s, "
-                          f"{jobs} jobs {many[0] / many[1]:.0f} evals/s, episodes {eps[0] / eps[1]:.1f}/s",
-                          file=sys.stderr, flush=True)
-                    if n == 1:
-                        overheads.append((kind, gaps, one[2]))
+                    rows[(kind, n)] = best
+                    print(f"  {kind}, {n} workers: tuning 1 job {best[0]:.0f} evals/s, {jobs} jobs {best[1]:.0f} "
+                          f"evals/s, episodes {best[2]:.1f}/s", file=sys.stderr, flush=True)
             finally:
                 backend.drop_all()
 
@@ -250,24 +270,26 @@ def main():
           f"{len(config['episode_seeds'])} seeds, <= {config['max_steps']} steps; "
           f"{args.tuning_threads} tuning thread(s) per worker; {episodes} episodes (u, <= 500 steps), "
           f"{args.episode_workers} episode loops per worker\n")
-    kinds = args.backends.split(",")
-    got = {(kind, n): (one[0] / one[1], many[0] / many[1], eps[0] / eps[1]) for kind, n, one, many, eps in rows}
-    columns = [("tuning, 1 job (evals/s)", 0), (f"tuning, {jobs} jobs at once (evals/s)", 1),
-               ("episodes/s through one API process", 2)]
+    print(f"Evaluations/s of 1 tuning job, of {jobs} submitted at once, and episodes/s through one API process; "
+          "in brackets, relative to the first row.\n")
+    columns = [("1 job", 0), (f"{jobs} jobs", 1), ("episodes/s", 2)]
     print("| worker processes | " + " | ".join(f"{title}: {kind}" for title, _ in columns for kind in kinds) + " |")
     print("|---" * (1 + len(columns) * len(kinds)) + "|")
     for n in counts:
         cells = []
         for _, c in columns:
             for kind in kinds:
-                rate, first = got[(kind, n)][c], got[(kind, counts[0])][c]
+                rate, first = rows[(kind, n)][c], rows[(kind, counts[0])][c]
                 cells.append(f"{rate:.1f} ({rate / first:.2f}x)" if c == 2 else f"{rate:.0f} ({rate / first:.2f}x)")
         print(f"| {n} | " + " | ".join(cells) + " |")
-    print(f"\nA generation after the first (1 thread): {mean(cli_gaps) * 1000:.0f} ms in `culdesac tune` "
-          "(no store, no scheduling).")
-    for kind, gaps, wait in overheads:
-        per = (mean(gaps) - mean(cli_gaps)) / per_generation * 1000
-        print(f"{kind}, 1 worker: {mean(gaps) * 1000:.0f} ms, so {per:.0f} ms of scheduling per {unit}; "
+    generations = config["generations"]
+    print(f"\nBest of {args.repeat} runs each. On 1 thread, generations came {cli_gap * 1000:.0f} ms apart "
+          f"(after the first) and used {cli_cpu / generations * 1000:.0f} ms of CPU each (on average) in "
+          "`culdesac tune` (no store, no scheduling; its CPU includes starting up); on 1 worker process:")
+    for kind, (gap, cpu, wait) in overheads.items():
+        print(f"- {kind}: {gap * 1000:.0f} ms apart, {cpu / generations * 1000:.0f} ms of the worker's CPU, so "
+              f"{(gap - cli_gap) / per_generation * 1000:.0f} ms and "
+              f"{(cpu - cli_cpu) / generations / per_generation * 1000:.0f} ms of CPU of scheduling per {unit}; "
               f"the job's claim came {wait * 1000:.0f} ms after its submission.")
 
 

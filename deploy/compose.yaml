@@ -1,7 +1,9 @@
 # culdesac on one PostgreSQL: one API process and two worker processes.
 # A faithful mirror of the commands docs/SCALING.md gives and that
-# tests/api/processes.rs runs (`serve --workers 0`, `worker`); it cannot be
-# run in this project's CI (no Docker there).
+# tests/api/processes.rs and tests/netns/run.sh (PostgreSQL, the API and
+# two workers on four hosts) run (`keys create`, `serve --workers 0`,
+# `worker --health-listen`); it cannot be run in this project's CI (no
+# Docker there).
 #
 #   docker compose -f deploy/compose.yaml up --build
 #   docker compose -f deploy/compose.yaml run --rm api keys create --name admin --scope admin
