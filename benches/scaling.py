@@ -233,6 +233,7 @@ def main():
     unit = "generation" if args.chunk_genomes is None else f"chunk of {args.chunk_genomes} genomes"
 
     rows, overheads = {}, {}
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="culdesac-scaling.") as work:
         args.work = work
         cli = [cli_tuning(args, config) for _ in range(args.repeat)]
@@ -269,7 +270,8 @@ def main():
           f"{len(config['scenario_ids'])} worlds ({','.join(config['scenario_ids'])}) x "
           f"{len(config['episode_seeds'])} seeds, <= {config['max_steps']} steps; "
           f"{args.tuning_threads} tuning thread(s) per worker; {episodes} episodes (u, <= 500 steps), "
-          f"{args.episode_workers} episode loops per worker\n")
+          f"{args.episode_workers} episode loops per worker; {os.cpu_count()} CPUs, load average "
+          f"{load_before:.1f} before and {os.getloadavg()[0]:.1f} after\n")
     print(f"Evaluations/s of 1 tuning job, of {jobs} submitted at once, and episodes/s through one API process; "
           "in brackets, relative to the first row.\n")
     columns = [("1 job", 0), (f"{jobs} jobs", 1), ("episodes/s", 2)]

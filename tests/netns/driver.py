@@ -10,7 +10,9 @@ On the namespaces run.sh made, with PostgreSQL on its own host:
 2. once the tuning job is provably on a worker — its progress shows a stored
    generation and that worker's log names the job — and before its last
    generation, SIGKILLs that worker (mid-generation: it was evaluating the
-   next one), and checks the job is not finished at that instant;
+   next one), at a moment it also runs an episode if one comes before the
+   second-to-last generation is stored, and checks the job is not finished
+   at that instant;
 3. waits until everything has finished (the survivor reclaims the dead
    worker's jobs after `--lease-ms`), then checks nothing was lost: all 200
    episodes and the tuning job completed, none failed, the database's job
@@ -165,18 +167,21 @@ def multi_host(args):
             assert health["workers"] and health["database"], health
             log(f"worker {name} ({proc.pid}) in {ns}, health at {proc.addr}: {health}")
 
-
         # Wait until the tuning job is on a worker, past a stored generation and
-        # before its last one; then kill that worker.
+        # before its last one — preferably while that worker also has an
+        # episode in flight — then kill that worker.
         deadline = time.monotonic() + 300
+        last_chance = TUNING["generations"] - 2
         while True:
             job = api.get(f"/v1/tuning-jobs/{tuning['id']}")
             done = job["progress"]["generation"]
             holders = [w for w in workers.values() if lines_naming(w, tuning["id"], "tuning started")]
-            if job["status"] == "running" and 1 <= done < TUNING["generations"] - 1 and holders:
+            busy = [w for w in holders if jobs_in(w, "episode started") - jobs_in(w, "episode completed")]
+            if job["status"] == "running" and 1 <= done <= last_chance and (busy or (holders and done == last_chance)):
+                holders = busy or holders
                 break
             assert job["status"] in ("queued", "running"), f"tuning job ended before the kill: {job}"
-            assert done < TUNING["generations"] - 1, (
+            assert done <= last_chance, (
                 "the tuning job got past its second-to-last generation before the test saw it "
                 f"running: make its generations longer ({job})")
             assert time.monotonic() < deadline, f"the tuning job never started on a worker: {job}"
