@@ -14,6 +14,7 @@ pub mod app;
 pub mod builtin;
 pub mod compare;
 pub mod config;
+pub mod fll;
 pub mod fuzzy;
 pub mod ga;
 pub mod geometry;

@@ -311,3 +311,48 @@ fn import_says_which_format_it_detected_when_the_file_is_not_that_format() {
         "{stderr}"
     );
 }
+
+#[test]
+fn export_writes_a_kinds_defaults_or_a_controller_files_parameters_as_fll() {
+    let out = culdesac(&["export", "pure_fuzzy", "--format", "fll"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("\nEngine: pure_fuzzy\n"));
+    assert_eq!(text.matches("\n  rule: ").count(), 18);
+
+    // A controller file as `tune` writes it: its parameters, not the defaults.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("mine.json");
+    std::fs::write(
+        &file,
+        r#"{"kind": "genetic_fuzzy", "params": {"fuzzy": {"steer_side": 1.25, "front_tiebreak": false}}}"#,
+    )
+    .unwrap();
+    let fll = dir.path().join("mine.fll");
+    let out = culdesac(&[
+        "export",
+        file.to_str().unwrap(),
+        "--out",
+        fll.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&fll).unwrap();
+    assert!(text.contains("\nEngine: mine\n"));
+    assert!(text.contains("  term: left Constant 1.25\n"));
+    assert!(text.contains("  term: right Constant -1.25\n"));
+    assert!(text.contains("# 3. Rule 9 is the paper's (front_tiebreak is off)"));
+
+    // Neither a kind nor a file: the error lists the kinds.
+    let out = culdesac(&["export", "genetic-fuzzy"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("genetic_fuzzy, pure_fuzzy"), "{err}");
+}

@@ -2,8 +2,9 @@
 //! completed tuning jobs created. Any of them can drive an episode through
 //! `controller_id`.
 
-use axum::extract::{Path, State};
-use axum::http::StatusCode;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderValue, StatusCode, Uri, header};
+use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
@@ -59,6 +60,7 @@ pub(super) fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(list_controllers))
         .routes(routes!(get_controller, delete_controller))
+        .routes(routes!(export_controller))
 }
 
 fn builtin(kind: ControllerKind) -> Controller {
@@ -178,6 +180,98 @@ async fn get_controller(
     found
         .map(Json)
         .ok_or_else(|| ApiError::not_found("controller", &id))
+}
+
+/// The query of an export, as sent.
+#[derive(Debug, Default, Deserialize)]
+struct ExportParams {
+    format: Option<String>,
+}
+
+/// The controller's fuzzy rule base as a file another tool loads. The one
+/// format is `fll`: fuzzylite's FLL (fuzzylite, pyfuzzylite, jfuzzylite),
+/// with the 18 rules of Table 1, the membership functions and the Sugeno
+/// outputs `steer` and `speed`; inputs are named after a trajectory
+/// sample's fields (`r`, `rf`, `f`, `lf`, `l`, `no`, `target_angle`). What
+/// FLL cannot say (the actual–virtual target switch, the rule-9 tie-break,
+/// the target-side hysteresis, how grades come from sonar ranges) is in the
+/// comment block at the top of the file.
+#[utoipa::path(
+    get, path = "/v1/controllers/{id}/export", tag = "controllers",
+    params(
+        ("id" = String, Path, description = "Controller id, or a kind for its defaults"),
+        ("format" = Option<String>, Query, description = "The file format; `fll` (the default) is the only one.", pattern = "^fll$", example = "fll"),
+    ),
+    responses(
+        (status = 200, description = "The FLL file", content_type = "text/plain; charset=utf-8", body = String, headers(
+            ("Content-Disposition" = String, description = "`attachment; filename=\"<id>.fll\"`"),
+        )),
+        (status = 400, description = "An unknown format", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such controller", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn export_controller(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    uri: Uri,
+) -> Result<Response, ApiError> {
+    let Query(query) = Query::<ExportParams>::try_from_uri(&uri)
+        .map_err(|e| ApiError::bad_request(format!("cannot read the query: {}", e.body_text())))?;
+    match query.format.as_deref() {
+        None | Some("fll") => {}
+        Some(other) => {
+            return Err(ApiError::bad_parameter(
+                "format",
+                format!("the one export format is \"fll\", got {other:?}"),
+            ));
+        }
+    }
+    let (controller, config) = resolve(&state.store, &caller, &id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("controller", &id))?;
+    let source = match &controller.source {
+        ControllerSource::Builtin(_) => "source: built-in defaults".to_owned(),
+        ControllerSource::Tuned { tuning_job } => format!("source: tuning job {tuning_job}"),
+    };
+    let mut provenance = vec![format!("controller: {}", controller.id), source];
+    if let Some(created) = &controller.created_at {
+        provenance.push(format!("created: {created}"));
+    }
+    provenance.push(format!(
+        "exported by culdesac {}",
+        env!("CARGO_PKG_VERSION")
+    ));
+    let header = crate::fll::Header {
+        name: controller.id.clone(),
+        kind: config.kind(),
+        provenance,
+    };
+    let text = crate::fll::export(&header, &config.fuzzy());
+    let file_name: String = controller
+        .id
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let disposition = HeaderValue::from_str(&format!("attachment; filename=\"{file_name}.fll\""))
+        .map_err(ApiError::internal)?;
+    Ok((
+        [
+            (
+                header::CONTENT_TYPE,
+                HeaderValue::from_static("text/plain; charset=utf-8"),
+            ),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        text,
+    )
+        .into_response())
 }
 
 /// Delete a stored controller (an administrator may delete anyone's). 409

@@ -2,6 +2,7 @@
 //! configuration handed to the core (`run`, `tune`) or the service (`serve`).
 
 mod compare;
+mod export;
 mod healthcheck;
 mod import;
 mod keys;
@@ -48,6 +49,8 @@ enum Command {
     Import(import::ImportArgs),
     /// Manage API keys: create (prints the token once), list, revoke.
     Keys(keys::KeysArgs),
+    /// Write a controller's fuzzy rule base as a fuzzylite FLL file.
+    Export(export::ExportArgs),
 }
 
 /// Parses the arguments and runs the command.
@@ -67,6 +70,7 @@ pub fn main() -> ExitCode {
         Command::Healthcheck(args) => healthcheck::healthcheck(args),
         Command::Import(args) => import::import(args),
         Command::Keys(args) => keys::keys(args),
+        Command::Export(args) => export::export(args),
     };
     match result {
         Ok(code) => code,

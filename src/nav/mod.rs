@@ -229,6 +229,23 @@ impl ControllerConfig {
         }
     }
 
+    /// The fuzzy controller's parameters as an episode uses them (every
+    /// kind drives the same rule base; `binary_grades` forces its flag on).
+    pub fn fuzzy(&self) -> crate::fuzzy::FuzzyParams {
+        match self {
+            ControllerConfig::GeneticFuzzy(p) | ControllerConfig::HeadingOnly(p) => p.fuzzy,
+            ControllerConfig::BinaryGrades(p) => crate::fuzzy::FuzzyParams {
+                binary_grades: true,
+                ..p.fuzzy
+            },
+            ControllerConfig::PureFuzzy(p) => p.fuzzy,
+            ControllerConfig::ZhuYang(p)
+            | ControllerConfig::Bug2(p)
+            | ControllerConfig::Bug1(p) => p.fuzzy,
+            ControllerConfig::XuTso(p) => p.fuzzy,
+        }
+    }
+
     /// The complete parameters as JSON.
     pub fn params_json(&self) -> serde_json::Value {
         match self {

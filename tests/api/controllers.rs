@@ -33,3 +33,35 @@ async fn an_unknown_controller_id_is_a_404_problem() {
     assert_eq!(body["errors"][0]["pointer"], "/controller_id");
     app.stop().await;
 }
+
+#[tokio::test]
+async fn a_controller_exports_as_an_fll_file_and_a_bad_format_names_the_parameter() {
+    let app = spawn_app().await;
+    let r = app
+        .get("/v1/controllers/genetic_fuzzy/export?format=fll")
+        .await;
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "text/plain; charset=utf-8");
+    assert_eq!(
+        r.headers()["content-disposition"],
+        "attachment; filename=\"genetic_fuzzy.fll\""
+    );
+    let text = r.text().await.unwrap();
+    assert!(text.contains("\nEngine: genetic_fuzzy\n"), "{text}");
+    assert_eq!(text.matches("\n  rule: if target_angle is ").count(), 18);
+    // The controller's own numbers: the default side steering constant, 60°.
+    assert!(text.contains("  term: left Constant 1.0471975511965976\n"));
+    // The format defaults to fll; the same file.
+    let default = app.get("/v1/controllers/genetic_fuzzy/export").await;
+    assert_eq!(default.text().await.unwrap(), text);
+
+    let body = assert_problem(
+        app.get("/v1/controllers/genetic_fuzzy/export?format=xml")
+            .await,
+        400,
+    )
+    .await;
+    assert_eq!(body["errors"][0]["parameter"], "format");
+    assert_problem(app.get("/v1/controllers/missing/export").await, 404).await;
+    app.stop().await;
+}
