@@ -14,25 +14,27 @@ and prints one Markdown table:
 - tuning evaluations per second (an evaluation: one genome on every
   training world and seed, as the jobs' `result.evaluations` count them),
   for ONE tuning job and for JOBS jobs submitted at once, first `created_at`
-  to last `finished_at`. Each worker runs one tuning job at a time with
+  to last `finished_at`. Each worker process evaluates with a rayon pool of
   `--tuning-threads` threads (default 1, so N workers have N threads).
-  Until generations fan out as chunks, one job runs on one worker whatever
-  N is: the JOBS column is how more workers help today;
+  With fan-out, each generation's evaluations are work chunks of
+  `--chunk-genomes` genomes that every worker claims, so one job spreads
+  over all N workers (a binary without fan-out runs one job on one worker);
 - the scheduling overhead per unit of work a worker claims and stores (a
-  generation today; once fan-out has landed, a chunk: ceil(population /
-  --chunk-genomes) of them per generation): the mean time between the
+  work chunk, ceil(population / chunk genomes) of them per generation; a
+  generation for a binary without fan-out): the mean time between the
   1-worker, 1-job run's generations (its `generation stored` log lines)
   minus the same in `culdesac tune --threads 1` on the same problem (the
-  same GA, no store), divided by the units per generation; and how long
-  the job waited for its claim (`created_at` to `started_at`: on SQLite a
-  worker process learns of new jobs by its 500 ms poll, on PostgreSQL by
-  NOTIFY);
+  same GA, no store), and the same for the worker's CPU, divided by the
+  units per generation; and how long the job waited for its claim
+  (`created_at` to `started_at`: on SQLite a worker process learns of new
+  jobs by its 500 ms poll, on PostgreSQL by NOTIFY);
 - episodes per second through the one API process: EPISODES short episodes
   submitted by 8 client threads while the workers run, first `created_at`
   to last `finished_at`.
 
 `--chunk-genomes N` is passed to every process whose `--help` lists the
-flag (so the script is ready for fan-out; it refuses to run if none does).
+flag (it refuses to run if none does); without it, a binary with fan-out
+uses its default (4), which the overhead line assumes.
 `--quick` is a tiny workload (CI runs it so the script cannot rot; its
 numbers mean nothing). Run the real one under `nice -n 10` and quote the
 machine: on 2 cores, no worker count can give more than about 2x.
@@ -52,6 +54,8 @@ import uuid
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scripts"))
 from cluster import Api, Proc, tail  # noqa: E402
 
+# The binary's default `--chunk-genomes` (culdesac::config::DEFAULT_CHUNK_GENOMES).
+DEFAULT_CHUNK_GENOMES = 4
 ADMISSION = [
     "--quota-active-jobs", "0", "--rate-limit-per-key", "0", "--rate-limit-per-address", "0",
     "--episode-queue", "100000", "--tuning-queue", "1000",
@@ -229,8 +233,11 @@ def main():
         if not (serve_ok or worker_ok):
             sys.exit(f"{args.bin} accepts no --chunk-genomes (fan-out not in this binary)")
         args.serve_extra, args.worker_extra = (flag if serve_ok else []), (flag if worker_ok else [])
-    per_generation = 1 if args.chunk_genomes is None else math.ceil(config["population"] / args.chunk_genomes)
-    unit = "generation" if args.chunk_genomes is None else f"chunk of {args.chunk_genomes} genomes"
+    chunk_genomes = args.chunk_genomes
+    if chunk_genomes is None and accepts(args.bin, "worker", "--chunk-genomes"):
+        chunk_genomes = DEFAULT_CHUNK_GENOMES
+    per_generation = 1 if chunk_genomes is None else math.ceil(config["population"] / chunk_genomes)
+    unit = "generation" if chunk_genomes is None else f"chunk of {chunk_genomes} genomes"
 
     rows, overheads = {}, {}
     load_before = os.getloadavg()[0]
@@ -269,7 +276,9 @@ def main():
     print(f"\nbinary {args.bin}; tuning: {config['population']} genomes x {config['generations']} generations x "
           f"{len(config['scenario_ids'])} worlds ({','.join(config['scenario_ids'])}) x "
           f"{len(config['episode_seeds'])} seeds, <= {config['max_steps']} steps; "
-          f"{args.tuning_threads} tuning thread(s) per worker; {episodes} episodes (u, <= 500 steps), "
+          f"{args.tuning_threads} tuning thread(s) per worker; "
+          f"{'no fan-out' if chunk_genomes is None else f'{chunk_genomes} genomes per work chunk'}; "
+          f"{episodes} episodes (u, <= 500 steps), "
           f"{args.episode_workers} episode loops per worker; {os.cpu_count()} CPUs, load average "
           f"{load_before:.1f} before and {os.getloadavg()[0]:.1f} after\n")
     print(f"Evaluations/s of 1 tuning job, of {jobs} submitted at once, and episodes/s through one API process; "

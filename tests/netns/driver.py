@@ -7,26 +7,28 @@ On the namespaces run.sh made, with PostgreSQL on its own host:
    submits one tuning job and 200 episodes (the nine built-in worlds, three
    controllers, mixed seeds) to the API host's address, then starts
    `culdesac worker` on each worker host;
-2. once the tuning job is provably on a worker — its progress shows a stored
-   generation and that worker's log names the job — and before its last
-   generation, SIGKILLs that worker (mid-generation: it was evaluating the
-   next one), at a moment it also runs an episode if one comes before the
-   second-to-last generation is stored, and checks the job is not finished
-   at that instant;
+2. once the tuning job is on a worker (its coordinator) with a generation
+   stored, and before its last one, waits — reading both workers' logs
+   (`chunk claimed`, `chunk completed`) — until the victim (`--victim`: the
+   coordinator, or the other worker) has just claimed a work chunk of the
+   generation being evaluated while the other worker holds or has done
+   chunks of that same generation, SIGKILLs it, and checks in the database
+   that the chunk is still `running` under the dead worker's claim (killed
+   mid-chunk) and that the job is not finished;
 3. waits until everything has finished (the survivor reclaims the dead
    worker's jobs after `--lease-ms`), then checks nothing was lost: all 200
    episodes and the tuning job completed, none failed, the database's job
    counts (`culdesac_jobs`) add up, and every job the dead worker held was
-   run again (its `attempts` say so);
+   run again (its `attempts` say so), and the chunk it held was reclaimed
+   (`culdesac_work_chunks_total{event="reclaimed"}` on the API process or
+   the survivor) and claimed again by the survivor as attempt 2;
 4. runs the same requests, in the same order, on ONE `culdesac serve` on a
    SQLite file and checks every result is equal: each episode's outcome,
    metrics and whole trajectory (every field of every sample), and the
    tuning job's result (best genome, fitness, evaluations), its progress,
    every generation event and the tuned controller's parameters.
 
-It checks results, not who computed them, so it holds whether one worker runs
-a whole tuning job or generations are split into chunks that every worker
-claims. It prints which worker did what.
+It prints which worker did what (episodes, tuning chunks, generations).
 """
 
 import argparse
@@ -34,6 +36,7 @@ import datetime
 import hashlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -127,6 +130,33 @@ def jobs_in(proc, what):
     return out
 
 
+FIELD = re.compile(r"(\w+)=(\S+)")
+
+
+def chunk_lines(proc, job_id, what):
+    """`{(round, chunk): [attempt, …]}` of a worker's log lines `what` about job_id's chunks."""
+    out = {}
+    for line in lines_naming(proc, job_id, what):
+        fields = dict(FIELD.findall(line))
+        key = (int(fields["round"]), int(fields["chunk"]))
+        out.setdefault(key, []).append(int(fields.get("attempt", 0)))
+    return out
+
+
+def chunk_claims(proc, job_id):
+    return chunk_lines(proc, job_id, "chunk claimed")
+
+
+def open_chunks(proc, job_id):
+    """The (round, chunk)s a worker claimed and has not yet stored."""
+    return set(chunk_claims(proc, job_id)) - set(chunk_lines(proc, job_id, "chunk completed"))
+
+
+def psql(database, sql):
+    return subprocess.run(["psql", "-Atq", database, "-c", sql], check=True, capture_output=True,
+                          text=True).stdout.strip()
+
+
 def multi_host(args):
     api_ns, api_ip = parse_host(args.api, 2)
     workers_spec = [parse_host(w, 3) for w in args.worker]
@@ -167,35 +197,55 @@ def multi_host(args):
             assert health["workers"] and health["database"], health
             log(f"worker {name} ({proc.pid}) in {ns}, health at {proc.addr}: {health}")
 
-        # Wait until the tuning job is on a worker, past a stored generation and
-        # before its last one — preferably while that worker also has an
-        # episode in flight — then kill that worker.
+        # Wait until the tuning job is on a worker (its coordinator), past a
+        # stored generation and before its last one, and the victim has just
+        # claimed a work chunk of the generation being evaluated while the
+        # other worker evaluates chunks of that same generation — read from
+        # their logs ("chunk claimed" / "chunk completed") — then SIGKILL it.
         deadline = time.monotonic() + 300
         last_chance = TUNING["generations"] - 2
+        seen, primed = set(), False
         while True:
             job = api.get(f"/v1/tuning-jobs/{tuning['id']}")
             done = job["progress"]["generation"]
-            holders = [w for w in workers.values() if lines_naming(w, tuning["id"], "tuning started")]
-            busy = [w for w in holders if jobs_in(w, "episode started") - jobs_in(w, "episode completed")]
-            if job["status"] == "running" and 1 <= done <= last_chance and (busy or (holders and done == last_chance)):
-                holders = busy or holders
-                break
             assert job["status"] in ("queued", "running"), f"tuning job ended before the kill: {job}"
             assert done <= last_chance, (
-                "the tuning job got past its second-to-last generation before the test saw it "
-                f"running: make its generations longer ({job})")
-            assert time.monotonic() < deadline, f"the tuning job never started on a worker: {job}"
-            time.sleep(0.05)
-        victim = holders[0]
+                "the tuning job got past its second-to-last generation before the test saw a worker "
+                f"claim one of its chunks: make its generations longer ({job})")
+            assert time.monotonic() < deadline, f"the tuning job never fanned out over both workers: {job}"
+            holders = [w for w in workers.values() if lines_naming(w, tuning["id"], "tuning started")]
+            if job["status"] == "running" and holders and 1 <= done:
+                coordinator = holders[0]
+                victim = coordinator if args.victim == "coordinator" else next(
+                    w for w in workers.values() if w is not coordinator)
+                survivor = next(w for w in workers.values() if w is not victim)
+                held = open_chunks(victim, tuning["id"])
+                # Fresh: first seen in this poll, so most of its evaluation is
+                # still ahead (a chunk open at the first look may be nearly done).
+                fresh = sorted(k for k in held - seen if k[0] == done) if primed else []
+                seen, primed = seen | held, True
+                others = {k for k in chunk_claims(survivor, tuning["id"]) if k[0] == done}
+                if fresh and others:
+                    break
+            time.sleep(0.02)
+        chunk = fresh[-1]
         victim.kill9()
         killed_at = datetime.datetime.now(datetime.timezone.utc)
+        # The chunk is still the dead worker's in the database: claimed (running,
+        # under its lease), not done — killed mid-chunk, not after it.
+        row = psql(args.database, "SELECT status, attempts FROM work_chunks WHERE job_id = "
+                   f"'{tuning['id']}' AND round = {chunk[0]} AND chunk_index = {chunk[1]}")
+        assert row == "running|1", (
+            f"chunk {chunk} of the tuning job is {row!r} right after the SIGKILL, not running "
+            "(the victim finished it between the log line and the kill)")
         after = api.get(f"/v1/tuning-jobs/{tuning['id']}")
         assert after["status"] == "running" and after["progress"]["generation"] < TUNING["generations"], after
-        survivor = next(w for w in workers.values() if w is not victim)
-        log(f"SIGKILLed {victim.name} ({victim.pid}) while it ran tuning generation "
-            f"{after['progress']['generation'] + 1} of {TUNING['generations']} "
-            f"({after['progress']['generation']} stored); {survivor.name} reclaims after the "
-            f"{LEASE_MS} ms lease")
+        mates = sorted(k[1] for k in chunk_claims(survivor, tuning["id"]) if k[0] == chunk[0])
+        role = "the job's coordinator" if victim is coordinator else "not the job's coordinator"
+        log(f"SIGKILLed {victim.name} ({victim.pid}, {role}) "
+            f"while it evaluated chunk {chunk[1]} of tuning generation {chunk[0] + 1} of {TUNING['generations']} "
+            f"({after['progress']['generation']} stored) and {survivor.name} had claimed chunks {mates} of it; "
+            f"{survivor.name} reclaims after the {LEASE_MS} ms lease")
 
         paths = [f"/v1/episodes/{i}" for i in episode_ids]
         finished = api.wait_all(paths + [f"/v1/tuning-jobs/{tuning['id']}"], timeout=600)
@@ -223,6 +273,17 @@ def multi_host(args):
         rerun = [i for i in held if by_id[i]["attempts"] >= 2]
         if lines_naming(victim, tuning["id"], "tuning started") and not lines_naming(victim, tuning["id"], "tuning completed"):
             assert tuned["attempts"] >= 2, f"the tuning job was on the killed worker: {tuned}"
+        # The chunk the victim held was put back after its lease (by some
+        # process's reaper: the API's or the survivor's) and evaluated again
+        # by the survivor, as attempt 2.
+        reclaimed = sum(metric(m, "culdesac_work_chunks_total", event="reclaimed")
+                        for m in (api.metrics(), Api(f"http://{survivor.addr}").metrics()))
+        assert reclaimed >= 1, f"no process reclaimed a work chunk ({reclaimed})"
+        again = chunk_claims(survivor, tuning["id"]).get(chunk, [])
+        assert max(again, default=0) >= 2, (
+            f"{survivor.name} did not claim chunk {chunk} again after the kill (its claims: {again})")
+        log(f"chunk {chunk} reclaimed ({reclaimed:.0f} chunk(s) reclaimed in all) and evaluated again by "
+            f"{survivor.name} as attempt {max(again)}")
         attempts = sum(e["attempts"] for e in episodes)
         log(f"nothing lost: {EPISODES} episodes ({attempts} attempts; {len(held)} were on "
             f"{victim.name} when it died, {len(rerun)} re-run) and the tuning job "
@@ -230,7 +291,8 @@ def multi_host(args):
         for w in workers.values():
             log(f"  {w.name}: {len(jobs_in(w, 'episode completed'))} episodes completed, "
                 f"tuning started {len(lines_naming(w, tuning['id'], 'tuning started'))}x, "
-                f"generations stored {len(lines_naming(w, tuning['id'], 'generation stored'))}"
+                f"generations stored {len(lines_naming(w, tuning['id'], 'generation stored'))}, "
+                f"tuning chunks completed {len(lines_naming(w, tuning['id'], 'chunk completed'))}"
                 + (" (SIGKILLed)" if w is victim else ""))
 
         results = ([episode_result(api, e) for e in episodes], tuning_result(api, tuned))
@@ -277,6 +339,8 @@ def main():
     parser.add_argument("--database", required=True, help="the PostgreSQL URL, as the hosts reach it")
     parser.add_argument("--api", required=True, help="NAMESPACE=IP")
     parser.add_argument("--worker", action="append", required=True, help="NAME=NAMESPACE=IP (two or more)")
+    parser.add_argument("--victim", choices=["coordinator", "helper"], default="coordinator",
+                        help="kill the worker that coordinates the tuning job, or the other one")
     args = parser.parse_args()
     assert len(args.worker) >= 2, "two workers: one is killed, another finishes its work"
 

@@ -17,6 +17,8 @@
 # workload, the SIGKILL and the checks are in driver.py. Everything made here
 # (namespaces, veths, bridge, processes, the cluster, temporary files) is
 # removed on exit, failed or not; KEEP=1 keeps the logs directory.
+# VICTIM=helper kills the worker that does not coordinate the tuning job
+# (default VICTIM=coordinator: the one that does; both hold a chunk).
 #
 # Needs root, iproute2 and PostgreSQL's server binaries
 # (/usr/lib/postgresql/*/bin). Without them it prints a loud SKIPPED line and
@@ -111,7 +113,8 @@ ip netns exec "cds$T-api" psql -q -h "${IP[db]}" -U root -d postgres -c "CREATE 
 
 # In the background, so a TERM or Ctrl-C reaches the trap at once.
 python3 tests/netns/driver.py --bin "$BIN" --work "$work" --database "$DATABASE" \
-    --api "cds$T-api=${IP[api]}" --worker "w1=cds$T-w1=${IP[w1]}" --worker "w2=cds$T-w2=${IP[w2]}" &
+    --api "cds$T-api=${IP[api]}" --worker "w1=cds$T-w1=${IP[w1]}" --worker "w2=cds$T-w2=${IP[w2]}" \
+    --victim "${VICTIM:-coordinator}" &
 driver=$!
 status=0
 wait "$driver" || status=$?
