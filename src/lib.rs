@@ -9,9 +9,16 @@
 //! I/O, reads no clock and uses no global randomness; see `ARCHITECTURE.md`
 //! for the invariants.
 
+// The command line lives in the library too, so its code and the generic
+// code it instantiates compile once with the rest instead of again in a
+// binary that must wait for the whole library (docs/BENCHMARKS.md, "Build").
+// `culdesac::` paths keep working inside the crate:
+extern crate self as culdesac;
+
 pub mod api;
 pub mod app;
 pub mod builtin;
+pub mod cli;
 pub mod compare;
 pub mod config;
 pub mod fll;

@@ -1,7 +1,6 @@
-//! The `culdesac` binary; everything lives in the library and `cli`.
-
-mod cli;
+//! The `culdesac` binary: everything lives in the library; the command line
+//! is [`culdesac::cli`].
 
 fn main() -> std::process::ExitCode {
-    cli::main()
+    culdesac::cli::main()
 }
