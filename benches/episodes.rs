@@ -117,6 +117,7 @@ fn barn_scenario(dir: &Path, name: &str) -> Result<ScenarioSpec, String> {
         },
         goal_tolerance: Some(num(&meta["goal_tolerance_m"])?),
         robot: None,
+        known_world: None,
     })
 }
 

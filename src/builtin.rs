@@ -67,6 +67,7 @@ fn scenario(
         },
         goal_tolerance: None,
         robot: None,
+        known_world: None,
     }
 }
 

@@ -16,8 +16,9 @@
 //! - `mean_score`: the tuning fitness's episode score ([`crate::tuning::episode_score`]), over all runs.
 
 use crate::nav::ControllerConfig;
+use crate::plan::PlannerSpec;
 use crate::scenario::Scenario;
-use crate::sim::{EpisodeReport, Outcome, run_episode};
+use crate::sim::{EpisodeReport, Outcome, run_planned_episode};
 use crate::tuning::episode_score;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,25 @@ pub fn compare_counted(
     max_steps: u64,
     pool: &rayon::ThreadPool,
 ) -> (Vec<ComparisonRow>, u64) {
+    compare_planned(
+        scenarios,
+        controllers,
+        &PlannerSpec::None,
+        seeds,
+        max_steps,
+        pool,
+    )
+}
+
+/// [`compare_counted`] with every run under `planner`.
+pub fn compare_planned(
+    scenarios: &[(String, Scenario)],
+    controllers: &[(String, ControllerConfig)],
+    planner: &PlannerSpec,
+    seeds: &[u64],
+    max_steps: u64,
+    pool: &rayon::ThreadPool,
+) -> (Vec<ComparisonRow>, u64) {
     let jobs: Vec<(usize, usize, u64)> = (0..controllers.len())
         .flat_map(|c| {
             (0..scenarios.len()).flat_map(move |s| seeds.iter().map(move |&seed| (c, s, seed)))
@@ -84,9 +104,10 @@ pub fn compare_counted(
         jobs.par_iter()
             .map(|&(c, s, seed)| {
                 let mut controller = controllers[c].1.instantiate();
-                run_episode(
+                run_planned_episode(
                     &scenarios[s].1,
                     controller.as_mut(),
+                    planner,
                     seed,
                     max_steps,
                     &mut (),

@@ -22,6 +22,7 @@ pub mod jobs;
 pub mod keys;
 pub mod metrics;
 pub mod nav;
+pub mod plan;
 pub mod render;
 pub mod retention;
 pub mod robot;

@@ -50,6 +50,8 @@ pub const COLLISION_COLOUR: &str = "#d62728";
 pub const CHAR_WIDTH_EM: f64 = 0.6;
 
 const WALL_COLOUR: &str = "#3c3c3c";
+/// The global planner's paths (dashed; each replan starts with a ring).
+pub const PLAN_COLOUR: &str = "#9467bd";
 const TEXT_COLOUR: &str = "#222222";
 const TITLE_PX: f64 = 13.0;
 const LINE_PX: f64 = 11.0;
@@ -388,6 +390,26 @@ fn draw_panel(
         }
         let _ = writeln!(out, r#"<path d="{d}" fill="{WALL_COLOUR}"/>"#);
     }
+    // What the planner was told (a known_world grid), outlined: a filled
+    // block without an outline is an obstacle the map did not show.
+    if let Some(grid) = spec.known_world.as_ref().and_then(|k| k.grid.as_ref()) {
+        let mut d = String::new();
+        for (lo, hi) in grid.rectangles() {
+            let _ = write!(
+                d,
+                "M{:.2} {:.2}H{:.2}V{:.2}H{:.2}Z",
+                f.x(lo.x),
+                f.y(hi.y),
+                f.x(hi.x),
+                f.y(lo.y),
+                f.x(lo.x)
+            );
+        }
+        let _ = writeln!(
+            out,
+            r#"<path class="known-world" d="{d}" fill="none" stroke="{PLAN_COLOUR}" stroke-width="0.8"/>"#
+        );
+    }
     goal_mark(
         out,
         f.x(scenario.goal.x),
@@ -395,6 +417,31 @@ fn draw_panel(
         f.len(scenario.goal_tolerance),
         6.0,
     );
+    // The planner's paths: the first and each replan, dashed, under the
+    // driven path; a replan starts with a ring where the robot was.
+    for plan in samples.iter().filter_map(|s| s.plan.as_ref()) {
+        if plan.path.len() < 2 {
+            continue;
+        }
+        let pts: Vec<String> = plan
+            .path
+            .iter()
+            .map(|q| format!("{:.1},{:.1}", f.x(q[0]), f.y(q[1])))
+            .collect();
+        let _ = writeln!(
+            out,
+            r#"<polyline class="plan" points="{}" fill="none" stroke="{PLAN_COLOUR}" stroke-width="1.5" stroke-dasharray="5 3" stroke-opacity="0.8"/>"#,
+            pts.join(" ")
+        );
+        if plan.reason != crate::plan::PlanReason::Start {
+            let _ = writeln!(
+                out,
+                r#"<circle class="replan" cx="{:.1}" cy="{:.1}" r="4" fill="none" stroke="{PLAN_COLOUR}" stroke-width="1.5"/>"#,
+                f.x(plan.path[0][0]),
+                f.y(plan.path[0][1])
+            );
+        }
+    }
     // Path, one polyline per run of equal mode.
     let mut i = 0;
     while i + 1 < samples.len() {
@@ -471,13 +518,20 @@ const SWATCH_W: f64 = 18.0;
 const SWATCH_GAP: f64 = 5.0;
 const ENTRY_GAP: f64 = 16.0;
 
-fn legend_entries(virtual_label: &'static str, collision: bool) -> Vec<(Swatch, &'static str)> {
+fn legend_entries(
+    virtual_label: &'static str,
+    collision: bool,
+    planned: bool,
+) -> Vec<(Swatch, &'static str)> {
     let mut v = vec![
         (Swatch::Line(REAL_COLOUR), "real target"),
         (Swatch::Line(VIRTUAL_COLOUR), virtual_label),
         (Swatch::Start, "start"),
         (Swatch::Goal, "goal (tolerance)"),
     ];
+    if planned {
+        v.push((Swatch::Line(PLAN_COLOUR), "planned path (ring: a replan)"));
+    }
     if collision {
         v.push((Swatch::Collision, "collision (contact pose)"));
     }
@@ -570,7 +624,11 @@ pub fn render_svg(
     let (w, ph) = (640.0, 640.0);
     let name = title.or(spec.name.as_deref()).unwrap_or("scenario");
     let text = caption(name, outcome, metrics);
-    let entries = legend_entries("virtual target", outcome == Some(Outcome::Collision));
+    let entries = legend_entries(
+        "virtual target",
+        outcome == Some(Outcome::Collision),
+        samples.iter().any(|s| s.plan.is_some()),
+    );
     let (_, legend_lines) = legend_layout(&entries, w - 2.0 * MARGIN);
     let h = ph + legend_height(legend_lines);
     let mut out = String::with_capacity(64 * 1024);
@@ -622,6 +680,9 @@ pub fn render_grid(cells: &[GridCell<'_>], columns: usize) -> String {
     let entries = legend_entries(
         "virtual target / wall following",
         cells.iter().any(|c| c.outcome == Some(Outcome::Collision)),
+        cells
+            .iter()
+            .any(|c| c.samples.iter().any(|s| s.plan.is_some())),
     );
     let (_, legend_lines) = legend_layout(&entries, w - 2.0 * MARGIN);
     let h = ph * rows as f64 + legend_height(legend_lines);

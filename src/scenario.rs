@@ -71,6 +71,12 @@ pub struct ScenarioSpec {
     /// Overrides of the P3-DX defaults.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<RobotSpec>,
+    /// What a global planner is told the world is (the same shape as
+    /// `world`); `world` stays the truth the sonars and collisions use.
+    /// Absent, the planner knows `world`. Its `?` grid cells are unknown,
+    /// and free for planning. Only a `planner` of kind `global` reads it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub known_world: Option<WorldSpec>,
 }
 
 /// A validated scenario with its world built.
@@ -88,6 +94,8 @@ pub struct Scenario {
     pub goal: Point,
     /// Success radius, metres.
     pub goal_tolerance: f64,
+    /// The planner's map, when it differs from `world` (built with `?` cells free).
+    pub known_world: Option<World>,
 }
 
 /// Records why the body cannot stand at `start` or `goal` in `world`: inside
@@ -170,6 +178,18 @@ impl ScenarioSpec {
                 None
             }
         };
+        let known_world = match &self.known_world {
+            None => None,
+            Some(spec) => match spec.build_optimistic() {
+                Ok(w) => Some(w),
+                Err(e) => {
+                    for f in e.under("/known_world").0 {
+                        v.error(f.pointer, f.message);
+                    }
+                    None
+                }
+            },
+        };
         if v.has_errors() {
             return Err(v.finish().unwrap_err());
         }
@@ -192,6 +212,7 @@ impl ScenarioSpec {
             },
             goal,
             goal_tolerance,
+            known_world,
         })
     }
 

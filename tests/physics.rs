@@ -339,6 +339,7 @@ fn scenario(obstacles: Vec<ObstacleSpec>, goal: [f64; 2], robot: RobotSpec) -> S
             noise_sigma: Some(0.0),
             ..robot
         }),
+        known_world: None,
     }
 }
 

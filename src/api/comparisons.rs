@@ -92,6 +92,10 @@ pub struct ComparisonRequest {
     #[serde(default)]
     #[schema(minimum = 1, maximum = 1_000_000)]
     pub max_steps: Option<u64>,
+    /// The planner of every run: absent or `{"kind": "none"}` (the
+    /// default), or `{"kind": "global", …}`.
+    #[serde(default)]
+    pub planner: Option<crate::plan::PlannerSpec>,
 }
 
 /// A controller as the comparison runs it.
@@ -127,6 +131,9 @@ pub struct Comparison {
     pub seeds: Vec<u64>,
     /// Step limit of each run.
     pub max_steps: u64,
+    /// The planner of every run; absent for the map-less default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planner: Option<crate::plan::PlannerSpec>,
     /// Episodes in the table (scenarios × controllers × seeds).
     pub runs: usize,
     /// Why it failed, if it did.
@@ -187,6 +194,7 @@ fn from_job(job: &JobRecord) -> Result<Comparison, ApiError> {
         runs: payload.scenarios.len() * payload.controllers.len() * payload.seeds.len(),
         seeds: payload.seeds,
         max_steps: payload.max_steps,
+        planner: (!payload.planner.is_none()).then_some(payload.planner),
         error: job.error.clone(),
         attempts: job.attempts,
         created_at: job.created_at.clone(),
@@ -299,6 +307,10 @@ async fn create_comparison(
                 seeds.len()
             ),
         });
+    }
+    let planner = request.planner.unwrap_or_default();
+    if let Err(e) = planner.validate() {
+        errors.extend(e.under("/planner").0);
     }
     let max_steps = request.max_steps.unwrap_or(DEFAULT_MAX_STEPS);
     if !(1..=MAX_STEPS).contains(&max_steps) {
@@ -418,6 +430,7 @@ async fn create_comparison(
         controllers,
         seeds,
         max_steps,
+        planner,
     };
     let payload = serde_json::to_value(&payload).map_err(ApiError::internal)?;
     let limits = &state.limits;
@@ -517,7 +530,7 @@ async fn comparison_plot(
 /// Re-runs the first seed of every cell (in parallel) and draws the grid.
 fn render(payload: &ComparisonPayload) -> Result<String, ApiError> {
     use crate::render::{GridCell, caption, render_grid};
-    use crate::sim::{Sample, run_episode};
+    use crate::sim::{Sample, run_planned_episode};
     use rayon::prelude::*;
 
     let (scenarios, controllers) =
@@ -531,9 +544,10 @@ fn render(payload: &ComparisonPayload) -> Result<String, ApiError> {
         .map(|&(s, c)| {
             let mut samples: Vec<Sample> = Vec::new();
             let mut controller = controllers[c].1.instantiate();
-            let report = run_episode(
+            let report = run_planned_episode(
                 &scenarios[s].1,
                 controller.as_mut(),
+                &payload.planner,
                 seed,
                 payload.max_steps,
                 &mut samples,

@@ -53,6 +53,11 @@ pub struct EpisodeRequest {
     #[serde(default)]
     #[schema(minimum = 1, maximum = 1_000_000)]
     pub max_steps: Option<u64>,
+    /// The planner: absent or `{"kind": "none"}` for the paper's map-less
+    /// navigator (the default), `{"kind": "global", …}` for a path on the
+    /// scenario's known map with the controller steering to a carrot on it.
+    #[serde(default)]
+    pub planner: Option<crate::plan::PlannerSpec>,
 }
 
 /// The controller an episode runs.
@@ -99,6 +104,9 @@ pub struct Episode {
     pub seed: u64,
     /// Step limit.
     pub max_steps: u64,
+    /// The planner with complete parameters; absent for the map-less default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planner: Option<crate::plan::PlannerSpec>,
     /// Why it failed, if it did.
     pub error: Option<String>,
     /// Runs so far (more than 1 after a crash and restart).
@@ -145,6 +153,7 @@ pub(super) fn from_job(job: &JobRecord) -> Result<Episode, ApiError> {
         },
         seed: payload.seed,
         max_steps: payload.max_steps,
+        planner: (!payload.planner.is_none()).then_some(payload.planner),
         error: job.error.clone(),
         attempts: job.attempts,
         created_at: job.created_at.clone(),
@@ -265,7 +274,12 @@ async fn create_episode(
             .to_spec(),
         (None, None) => crate::nav::ControllerConfig::default().to_spec(),
     };
+    let planner = request.planner.unwrap_or_default();
+    planner
+        .validate()
+        .map_err(|e| ApiError::invalid(e.under("/planner")))?;
     let payload = EpisodePayload {
+        planner,
         scenario,
         scenario_id: request.scenario_id,
         controller,

@@ -121,6 +121,19 @@ pub struct ImportRequest {
     #[serde(default)]
     #[schema(minimum = 1, maximum = 1000)]
     pub limit: Option<usize>,
+    /// A second map, what a global planner is told: every scenario gets it as
+    /// `known_world` (the first map stays the truth). Text, Moving AI (with
+    /// `cell`) or ROS (YAML here, its PGM in `known_pgm_base64`); unknown
+    /// cells stay `?`, free for the planner. Not empty.
+    #[serde(default)]
+    #[schema(min_length = 1)]
+    pub known_content: Option<String>,
+    /// The known map's format (`text`, `movingai` or `ros`); detected when omitted.
+    #[serde(default)]
+    pub known_format: Option<ImportFormat>,
+    /// ROS only: the known map's PGM image, base64.
+    #[serde(default)]
+    pub known_pgm_base64: Option<String>,
 }
 
 /// An imported scenario: the scenario object plus, once stored, its `id`.
@@ -252,6 +265,70 @@ fn read_map(
     })
 }
 
+/// Reads the known map of `known_content`, if any (pointers `/known_…`).
+fn read_known(request: &ImportRequest) -> Result<Option<WorldSpec>, ApiError> {
+    let Some(content) = &request.known_content else {
+        if request.known_format.is_some() || request.known_pgm_base64.is_some() {
+            let at = if request.known_format.is_some() {
+                "/known_format"
+            } else {
+                "/known_pgm_base64"
+            };
+            return Err(invalid(
+                at,
+                "this applies to a known map: send known_content",
+            ));
+        }
+        return Ok(None);
+    };
+    let format = match request.known_format {
+        Some(f) => f.into(),
+        None => import::detect(content.as_bytes()).map_err(|e| parse_error(e, "/known_content"))?,
+    };
+    if request.known_pgm_base64.is_some() && format != Format::Ros {
+        return Err(invalid(
+            "/known_pgm_base64",
+            format!(
+                "known_pgm_base64 applies to ROS maps only, the known map is a {} map",
+                format.as_str()
+            ),
+        ));
+    }
+    let grid = match format {
+        Format::Text => {
+            import::parse_text_known(content).map_err(|e| parse_error(e, "/known_content"))?
+        }
+        Format::MovingAi => import::parse_movingai_map(content, request.cell.unwrap_or(1.0))
+            .map_err(|e| parse_error(e, "/known_content"))?,
+        Format::Ros => {
+            let Some(encoded) = &request.known_pgm_base64 else {
+                return Err(invalid(
+                    "/known_pgm_base64",
+                    "a ROS known map needs its PGM image: send it base64-encoded in known_pgm_base64",
+                ));
+            };
+            let pgm = base64::engine::general_purpose::STANDARD
+                .decode(encoded.trim())
+                .map_err(|e| invalid("/known_pgm_base64", format!("not valid base64: {e}")))?;
+            let yaml =
+                import::parse_ros_yaml(content).map_err(|e| parse_error(e, "/known_content"))?;
+            let image = import::parse_pgm(&pgm).map_err(|e| parse_error(e, "/known_pgm_base64"))?;
+            import::ros_grid_known(&yaml, &image)
+        }
+        Format::Barn => {
+            return Err(invalid(
+                "/known_format",
+                "a known map is a map, not a BARN problem: send the barn_NNN.txt text form",
+            ));
+        }
+    };
+    let world = import::grid_world(grid);
+    world
+        .build_optimistic()
+        .map_err(|e| ApiError::invalid(e.under("/known_content")))?;
+    Ok(Some(world))
+}
+
 /// Parses, checks and converts; CPU-bound, so it runs on a blocking thread.
 fn convert(
     request: &ImportRequest,
@@ -263,6 +340,7 @@ fn convert(
         }
     };
     let (world, own) = read_map(request, format)?;
+    let known = read_known(request)?;
     let grid = world
         .grid
         .as_ref()
@@ -334,7 +412,11 @@ fn convert(
         ));
     }
     let (w, h) = (grid.rows.first().map_or(0, |r| r.len()), grid.rows.len());
-    let cells = (w * h).max(1);
+    let known_cells = known
+        .as_ref()
+        .and_then(|k| k.grid.as_ref())
+        .map_or(0, |g| g.rows.first().map_or(0, |r| r.len()) * g.rows.len());
+    let cells = (w * h + known_cells).max(1);
     if cells * problems.len() > MAX_IMPORTED_CELLS {
         return Err(invalid(
             "/problems",
@@ -352,7 +434,11 @@ fn convert(
     let (mut kept, mut skipped) = (Vec::new(), Vec::new());
     for (index, (p, ok)) in problems.iter().zip(checked).enumerate() {
         match ok {
-            Ok(()) => kept.push(p.scenario(&world)),
+            Ok(()) => {
+                let mut scenario = p.scenario(&world);
+                scenario.known_world = known.clone();
+                kept.push(scenario);
+            }
             Err(e) => skipped.push(SkippedProblem {
                 index,
                 name: p.name.clone(),
@@ -414,7 +500,9 @@ fn convert(
 /// BARN JSON (with its `.txt` map in `barn_map`); the format is detected
 /// when `format` is omitted. Problems come from `problems` (a Moving AI
 /// `.scen` or a converted `.scen.tsv`), from `start` + `goal`, or from the
-/// BARN file. Unknown cells are occupied; problems start facing their goal
+/// BARN file. A second map in `known_content` becomes every scenario's
+/// `known_world` (what a global planner is told; unknown cells stay `?`).
+/// Unknown cells of the map are occupied; problems start facing their goal
 /// with tolerance max(0.25 m, cell/2). Answers 201 with the stored
 /// scenarios (200 and nothing stored with `"store": false`); problems that
 /// do not build are listed in `skipped`; if none builds, 422. Parse errors

@@ -108,7 +108,7 @@ fn negotiate(headers: &HeaderMap) -> Result<Format, ApiError> {
 
 /// The fields of a [`Sample`], in the order it is serialized (and `fields`
 /// keeps them in).
-pub const SAMPLE_FIELDS: [&str; 15] = [
+pub const SAMPLE_FIELDS: [&str; 18] = [
     "t",
     "x",
     "y",
@@ -124,13 +124,16 @@ pub const SAMPLE_FIELDS: [&str; 15] = [
     "target_angle",
     "steer",
     "clearance",
+    "waypoint",
+    "planner",
+    "plan",
 ];
 
 /// The largest `every`: a trajectory holds at most `MAX_STEPS + 1` samples.
 pub const MAX_EVERY: u64 = MAX_STEPS;
 
 /// Every field: the stored line as it is.
-const ALL_FIELDS: u16 = (1 << SAMPLE_FIELDS.len()) - 1;
+const ALL_FIELDS: u32 = (1 << SAMPLE_FIELDS.len()) - 1;
 
 /// The query parameters of a trajectory, as sent.
 #[derive(Debug, Default, Deserialize)]
@@ -143,7 +146,7 @@ struct ViewParams {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct View {
     /// Bit `i` keeps `SAMPLE_FIELDS[i]`; `None` keeps every field.
-    fields: Option<u16>,
+    fields: Option<u32>,
     /// Keep the samples whose index is a multiple of this, and the last one.
     every: u64,
 }
@@ -225,7 +228,7 @@ impl View {
     }
 }
 
-fn parse_fields(list: &str) -> Result<u16, ApiError> {
+fn parse_fields(list: &str) -> Result<u32, ApiError> {
     let known = SAMPLE_FIELDS.join(", ");
     if list.trim().is_empty() {
         return Err(ApiError::bad_parameter(
@@ -233,7 +236,7 @@ fn parse_fields(list: &str) -> Result<u16, ApiError> {
             format!("name at least one sample field, separated by commas, of: {known}"),
         ));
     }
-    let mut mask = 0u16;
+    let mut mask = 0u32;
     for name in list.split(',').map(str::trim) {
         let Some(i) = SAMPLE_FIELDS.iter().position(|f| *f == name) else {
             return Err(ApiError::bad_parameter(
@@ -286,8 +289,8 @@ impl Format {
     params(
         ("id" = String, Path, description = "Episode id"),
         ("fields" = Option<String>, Query,
-            description = "Sample fields to keep, comma-separated, any of t, x, y, theta, v, omega, ranges, grades, mode, sense, delta, turn_sum, target_angle, steer, clearance (default: all).",
-            pattern = r"^(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance)(,(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance))*$",
+            description = "Sample fields to keep, comma-separated, any of t, x, y, theta, v, omega, ranges, grades, mode, sense, delta, turn_sum, target_angle, steer, clearance, waypoint, planner, plan (default: all; the last three are present only with a global planner, plan only on the cycles a plan was made).",
+            pattern = r"^(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance|waypoint|planner|plan)(,(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance|waypoint|planner|plan))*$",
             example = "t,x,y,theta"),
         ("every" = Option<u64>, Query,
             description = "Keep every N-th sample (indices 0, N, 2N, …) and always the last one; 1 to 1 000 000 (default 1).",
@@ -719,9 +722,19 @@ mod tests {
         serde_json::to_string(&sample).unwrap()
     }
 
+    /// A sample of a planned episode: every optional field present.
+    fn planned_sample_line() -> String {
+        let mut value: serde_json::Value = serde_json::from_str(&sample_line()).unwrap();
+        value["waypoint"] = json!([1.5, -2.0]);
+        value["planner"] = json!("following");
+        value["plan"] = json!({"reason": "blocked", "path": [[1.25, -2.0], [3.0, 1.0]]});
+        let sample: Sample = serde_json::from_value(value).expect("a planned sample");
+        serde_json::to_string(&sample).unwrap()
+    }
+
     #[test]
     fn sample_fields_are_those_of_sample_in_its_order() {
-        let line = sample_line();
+        let line = planned_sample_line();
         let value: serde_json::Value = serde_json::from_str(&line).unwrap();
         let keys: Vec<&str> = value
             .as_object()

@@ -88,6 +88,10 @@ pub struct TuningRequest {
     #[serde(default)]
     #[schema(min_items = 1, max_items = 8)]
     pub episode_seeds: Option<Vec<u64>>,
+    /// The planner every episode runs with: `{"kind": "none"}` (the
+    /// default, the map-less navigator) or `{"kind": "global", …}`.
+    #[serde(default)]
+    pub planner: Option<crate::plan::PlannerSpec>,
 }
 
 impl TuningRequest {
@@ -105,6 +109,7 @@ impl TuningRequest {
             blx_alpha: self.blx_alpha,
             max_steps: self.max_steps,
             episode_seeds: self.episode_seeds.clone(),
+            planner: self.planner.unwrap_or_default(),
         }
     }
 }

@@ -3,11 +3,12 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use culdesac::compare::{compare, markdown};
+use culdesac::compare::{compare_planned, markdown};
 use culdesac::nav::{ControllerConfig, ControllerKind};
+use culdesac::plan::PlannerSpec;
 use culdesac::render::{GridCell, caption, render_grid};
 use culdesac::scenario::{Scenario, ScenarioSpec};
-use culdesac::sim::{DEFAULT_MAX_STEPS, MAX_STEPS, Sample, run_episode};
+use culdesac::sim::{DEFAULT_MAX_STEPS, MAX_STEPS, Sample, run_planned_episode};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -44,6 +45,9 @@ pub struct CompareArgs {
     /// Worker threads (default: all cores). The table does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
+    /// Planner of every run: none, global, or a planner object as JSON (see `run --help`).
+    #[arg(long, value_parser = super::run::parse_planner, default_value = "none")]
+    planner: PlannerSpec,
 }
 
 pub fn run(args: CompareArgs) -> Result<ExitCode> {
@@ -107,7 +111,14 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
         pool = pool.num_threads(n.max(1));
     }
     let pool = pool.build().context("cannot start the worker threads")?;
-    let rows = compare(&scenarios, &controllers, &args.seeds, args.max_steps, &pool);
+    let (rows, _) = compare_planned(
+        &scenarios,
+        &controllers,
+        &args.planner,
+        &args.seeds,
+        args.max_steps,
+        &pool,
+    );
     if let Some(path) = &args.markdown {
         std::fs::write(path, markdown(&rows))
             .with_context(|| format!("cannot write {}", path.display()))?;
@@ -119,9 +130,10 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
             for (label, config) in &controllers {
                 let mut samples: Vec<Sample> = Vec::new();
                 let mut controller = config.instantiate();
-                let report = run_episode(
+                let report = run_planned_episode(
                     scenario,
                     controller.as_mut(),
+                    &args.planner,
                     seed,
                     args.max_steps,
                     &mut samples,

@@ -25,7 +25,7 @@ read from beside it). Without --format the format is detected from the content.
 The text form: a first line `W H cell_m` (width and height in cells, cell side in
 metres), then H rows of W cells, the top row first (the first row is the map's top
 edge, y = H × cell_m; the lower-left corner is at 0,0): `.` free, `#` occupied,
-`?` unknown (imported as occupied). Example (examples/maps/room.txt):
+`?` unknown (imported as occupied; kept as unknown in a --known map). Example (examples/maps/room.txt):
   8 5 0.5
   ########
   #......#
@@ -69,6 +69,13 @@ pub struct ImportArgs {
     /// Print the world alone, with no start or goal.
     #[arg(long)]
     world_only: bool,
+    /// A second map, what a global planner is told (the scenarios' `known_world`; the
+    /// first map stays the truth). Any format; its `?` / unknown cells stay unknown.
+    #[arg(long, conflicts_with = "world_only")]
+    known: Option<PathBuf>,
+    /// The known map's format; detected from the content when omitted.
+    #[arg(long, value_enum, requires = "known")]
+    known_format: Option<FormatArg>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -106,13 +113,22 @@ fn file_name(path: &Path) -> String {
 
 /// Reads the map (and the files it names) into a world and its own problems.
 fn load(args: &ImportArgs) -> Result<(Format, WorldSpec, Vec<Problem>)> {
-    let path = &args.file;
+    load_map(&args.file, args.format, args.cell, false)
+}
+
+/// Reads one map; `known` keeps its unknown cells as `?` (a known map).
+fn load_map(
+    path: &Path,
+    format_arg: Option<FormatArg>,
+    cell: Option<f64>,
+    known: bool,
+) -> Result<(Format, WorldSpec, Vec<Problem>)> {
     let bytes = read(path)?;
-    let format = match args.format {
+    let format = match format_arg {
         Some(f) => f.into(),
         None => import::detect(&bytes).with_context(|| format!("{}", path.display()))?,
     };
-    if args.cell.is_some() && format != Format::MovingAi {
+    if cell.is_some() && format != Format::MovingAi {
         bail!(
             "--cell applies to Moving AI maps only: a {} map states its own cell size",
             format.as_str()
@@ -124,7 +140,7 @@ fn load(args: &ImportArgs) -> Result<(Format, WorldSpec, Vec<Problem>)> {
     };
     // Say how the format was chosen: a JSON file that is not a BARN problem
     // should not read as "not a valid BARN map" with no hint why BARN.
-    let how = if args.format.is_some() {
+    let how = if format_arg.is_some() {
         String::new()
     } else {
         format!(
@@ -140,13 +156,20 @@ fn load(args: &ImportArgs) -> Result<(Format, WorldSpec, Vec<Problem>)> {
         )
     };
     let (world, problems) = match format {
-        Format::Text => (
-            import::grid_world(import::parse_text(&text()?).with_context(bad)?),
-            vec![],
-        ),
+        Format::Text => {
+            let parse = if known {
+                import::parse_text_known
+            } else {
+                import::parse_text
+            };
+            (
+                import::grid_world(parse(&text()?).with_context(bad)?),
+                vec![],
+            )
+        }
         Format::MovingAi => {
             let grid =
-                import::parse_movingai_map(&text()?, args.cell.unwrap_or(1.0)).with_context(bad)?;
+                import::parse_movingai_map(&text()?, cell.unwrap_or(1.0)).with_context(bad)?;
             (import::grid_world(grid), vec![])
         }
         Format::Ros => {
@@ -154,7 +177,12 @@ fn load(args: &ImportArgs) -> Result<(Format, WorldSpec, Vec<Problem>)> {
             let image = path.parent().unwrap_or(Path::new("")).join(&yaml.image);
             let pgm = import::parse_pgm(&read(&image)?)
                 .with_context(|| format!("{} is not a valid PGM image", image.display()))?;
-            (import::grid_world(import::ros_grid(&yaml, &pgm)), vec![])
+            let grid = if known {
+                import::ros_grid_known(&yaml, &pgm)
+            } else {
+                import::ros_grid(&yaml, &pgm)
+            };
+            (import::grid_world(grid), vec![])
         }
         Format::Barn => {
             let map = path.with_extension("txt");
@@ -202,6 +230,16 @@ fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
 
 pub fn import(args: ImportArgs) -> Result<ExitCode> {
     let (format, world, own) = load(&args)?;
+    let known = match &args.known {
+        None => None,
+        Some(path) => {
+            let (_, known, _) = load_map(path, args.known_format, args.cell, true)?;
+            known
+                .build_optimistic()
+                .with_context(|| format!("the known map {} is invalid", path.display()))?;
+            Some(known)
+        }
+    };
     let grid = world
         .grid
         .as_ref()
@@ -226,7 +264,7 @@ pub fn import(args: ImportArgs) -> Result<ExitCode> {
         if let Some(n) = args.limit {
             problems.truncate(n);
         }
-        return print_scenarios(&world, &problems);
+        return print_scenarios(&world, known.as_ref(), &problems);
     }
     let problem = if let (Some(start), Some(goal)) = (&args.start, &args.goal) {
         let s = numbers(start, "--start", true)?;
@@ -254,13 +292,19 @@ pub fn import(args: ImportArgs) -> Result<ExitCode> {
         .context("the imported world is invalid")?
         .check(&problem)
         .with_context(|| format!("the imported scenario {} is invalid", problem.name))?;
-    print_json(&problem.scenario(&world))?;
+    let mut scenario = problem.scenario(&world);
+    scenario.known_world = known;
+    print_json(&scenario)?;
     Ok(ExitCode::SUCCESS)
 }
 
 /// Prints the problems that build as a JSON array, one scenario at a time
 /// (each carries the whole grid); reports the others on stderr.
-fn print_scenarios(world: &WorldSpec, problems: &[Problem]) -> Result<ExitCode> {
+fn print_scenarios(
+    world: &WorldSpec,
+    known: Option<&WorldSpec>,
+    problems: &[Problem],
+) -> Result<ExitCode> {
     if problems.is_empty() {
         bail!("the problem file holds no problem");
     }
@@ -280,7 +324,9 @@ fn print_scenarios(world: &WorldSpec, problems: &[Problem]) -> Result<ExitCode> 
         match ok {
             Ok(()) => {
                 out.write_all(if kept == 0 { b"\n" } else { b",\n" })?;
-                serde_json::to_writer_pretty(&mut out, &p.scenario(world))?;
+                let mut scenario = p.scenario(world);
+                scenario.known_world = known.cloned();
+                serde_json::to_writer_pretty(&mut out, &scenario)?;
                 kept += 1;
             }
             Err(e) => skipped.push(format!("{}: {e}", p.name)),

@@ -3,6 +3,7 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use culdesac::nav::{ControllerConfig, ControllerKind, ControllerSpec};
+use culdesac::plan::PlannerSpec;
 use culdesac::scenario::ScenarioSpec;
 use culdesac::sim::{self, DEFAULT_MAX_STEPS, MAX_STEPS, Sample};
 use culdesac::validation::from_json_str;
@@ -38,6 +39,25 @@ pub struct RunArgs {
     /// Write an SVG picture of the run.
     #[arg(long)]
     svg: Option<PathBuf>,
+    /// Planner: none (the map-less navigator), global (a path on the known map
+    /// with default parameters), or a planner object as JSON
+    /// ('{"kind":"global","lookahead":1.0}').
+    #[arg(long, value_parser = parse_planner, default_value = "none")]
+    planner: PlannerSpec,
+}
+
+/// Reads `--planner`: `none`, `global`, or a planner object as JSON.
+pub(crate) fn parse_planner(s: &str) -> Result<PlannerSpec, String> {
+    let spec = if s.trim_start().starts_with('{') {
+        from_json_str::<PlannerSpec>(s).map_err(|e| format!("invalid planner: {e}"))?
+    } else {
+        PlannerSpec::from_kind(s).ok_or_else(|| {
+            format!("unknown planner {s:?} (none, global, or a planner object as JSON)")
+        })?
+    };
+    spec.validate()
+        .map_err(|e| format!("invalid planner: {e}"))?;
+    Ok(spec)
 }
 
 pub(crate) fn parse_kind(s: &str) -> Result<ControllerKind, String> {
@@ -137,13 +157,17 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     }
     let mut controller = config.instantiate();
     let mut samples: Vec<Sample> = Vec::new();
-    let report = sim::run_episode(
+    let mut report = sim::run_planned_episode(
         &scenario,
         controller.as_mut(),
+        &args.planner,
         args.seed,
         args.max_steps,
         &mut samples,
     );
+    if !args.planner.is_none() {
+        report = report.with_path_efficiency(&scenario);
+    }
     if let Some(path) = &args.trajectory {
         let mut out = std::io::BufWriter::new(
             std::fs::File::create(path)
@@ -167,13 +191,16 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))?;
     }
     let outcome = report.outcome.expect("nothing stops a CLI run early");
-    let json = serde_json::json!({
+    let mut json = serde_json::json!({
         "scenario": spec.name,
         "controller": config.kind(),
         "seed": args.seed,
         "outcome": outcome,
         "metrics": report.metrics,
     });
+    if !args.planner.is_none() {
+        json["planner"] = serde_json::to_value(args.planner)?;
+    }
     super::print_line(&json.to_string())?;
     Ok(ExitCode::SUCCESS)
 }

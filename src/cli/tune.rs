@@ -53,6 +53,9 @@ pub struct TuneArgs {
     /// Worker threads for fitness evaluation (default: all cores). The result does not depend on it.
     #[arg(long)]
     threads: Option<usize>,
+    /// Planner of every episode: none, global, or a planner object as JSON (see `run --help`).
+    #[arg(long, value_parser = super::run::parse_planner, default_value = "none")]
+    planner: culdesac::plan::PlannerSpec,
 }
 
 /// Reads a JSON file holding one scenario or an array of scenarios.
@@ -99,6 +102,9 @@ struct MadeFrom {
     seed: u64,
     episode_seeds: Vec<u64>,
     max_steps: u64,
+    /// Absent for the map-less default (so older state files still resume).
+    #[serde(default, skip_serializing_if = "culdesac::plan::is_none")]
+    planner: culdesac::plan::PlannerSpec,
 }
 
 impl MadeFrom {
@@ -137,6 +143,11 @@ impl MadeFrom {
             "max steps",
             self.max_steps.to_string(),
             now.max_steps.to_string(),
+        );
+        field(
+            "planner",
+            format!("{:?}", self.planner),
+            format!("{:?}", now.planner),
         );
         out
     }
@@ -216,6 +227,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         seed: args.seed,
         episode_seeds: args.episode_seeds.clone(),
         max_steps: args.max_steps,
+        planner: args.planner,
     };
     let config = TuningConfig {
         population: args.population,
@@ -223,6 +235,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         seed: args.seed,
         max_steps: Some(args.max_steps),
         episode_seeds: Some(args.episode_seeds.clone()),
+        planner: args.planner,
         ..TuningConfig::default()
     };
     let tuning = Tuning::new(scenarios, &config).context("invalid tuning settings")?;
@@ -296,7 +309,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         .outcome()
         .context("the run has no evaluated generation")?;
     let params = tuning.params(&outcome.best_genome);
-    let file = serde_json::json!({
+    let mut file = serde_json::json!({
         "kind": "genetic_fuzzy",
         "params": params,
         "tuning": {
@@ -311,6 +324,9 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
             "evaluations": outcome.evaluations,
         }
     });
+    if !args.planner.is_none() {
+        file["tuning"]["planner"] = serde_json::to_value(args.planner)?;
+    }
     save_json(&args.out, &file)?;
     super::print_line(
         &serde_json::json!({"out": args.out, "best_fitness": outcome.best_fitness, "defaults_fitness": defaults_score})

@@ -72,8 +72,8 @@ pub use error::ImportError;
 pub use movingai::{
     MOVINGAI_CELLS, parse_converted_scen, parse_movingai_map, parse_movingai_scen, parse_problems,
 };
-pub use ros::{Pgm, RosMapYaml, parse_pgm, parse_ros, parse_ros_yaml, ros_grid};
-pub use text::{TEXT_CELLS, parse_text};
+pub use ros::{Pgm, RosMapYaml, parse_pgm, parse_ros, parse_ros_yaml, ros_grid, ros_grid_known};
+pub use text::{TEXT_CELLS, parse_text, parse_text_known};
 
 use crate::scenario::{DEFAULT_GOAL_TOLERANCE, GoalSpec, ScenarioSpec, StartSpec};
 use crate::world::{GridSpec, WorldSpec};
@@ -182,6 +182,7 @@ impl Problem {
             goal: self.goal,
             goal_tolerance: Some(self.goal_tolerance),
             robot: None,
+            known_world: None,
         }
     }
 }

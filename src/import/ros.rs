@@ -351,6 +351,16 @@ fn above(k: usize, width: usize, value: u64, maxval: u16) -> ImportError {
 /// (`v/maxval` when negated); above `occupied_thresh` occupied, below
 /// `free_thresh` free, in between unknown, which is occupied.
 pub fn ros_grid(yaml: &RosMapYaml, pgm: &Pgm) -> GridSpec {
+    ros_grid_as(yaml, pgm, '#')
+}
+
+/// [`ros_grid`] for a known map (a scenario's `known_world`): unknown pixels
+/// stay `?` (free for a planner).
+pub fn ros_grid_known(yaml: &RosMapYaml, pgm: &Pgm) -> GridSpec {
+    ros_grid_as(yaml, pgm, '?')
+}
+
+fn ros_grid_as(yaml: &RosMapYaml, pgm: &Pgm, unknown: char) -> GridSpec {
     let max = f64::from(pgm.maxval);
     let rows = pgm
         .pixels
@@ -366,7 +376,13 @@ pub fn ros_grid(yaml: &RosMapYaml, pgm: &Pgm) -> GridSpec {
                     };
                     // map_server: > occupied_thresh occupied, < free_thresh
                     // free (free_thresh ≤ occupied_thresh), else unknown.
-                    if occ < yaml.free_thresh { '.' } else { '#' }
+                    if occ < yaml.free_thresh {
+                        '.'
+                    } else if occ > yaml.occupied_thresh {
+                        '#'
+                    } else {
+                        unknown
+                    }
                 })
                 .collect()
         })

@@ -11,6 +11,16 @@ pub const TEXT_CELLS: &str = "'.' (free), '#' (occupied), '?' (unknown, occupied
 /// Parses the common text form into a grid with its lower-left corner at the
 /// origin `[0, 0]` (set `origin` on the result to move it).
 pub fn parse_text(text: &str) -> Result<GridSpec, ImportError> {
+    parse_text_as(text, b'#')
+}
+
+/// [`parse_text`] for a known map (a scenario's `known_world`): `?` stays
+/// `?` (unknown, free for a planner, occupied if it were the truth).
+pub fn parse_text_known(text: &str) -> Result<GridSpec, ImportError> {
+    parse_text_as(text, b'?')
+}
+
+fn parse_text_as(text: &str, unknown: u8) -> Result<GridSpec, ImportError> {
     let mut lines = numbered_lines(text);
     let (line, header) = lines.next().ok_or_else(|| ImportError::TruncatedHeader {
         line: 1,
@@ -33,7 +43,8 @@ pub fn parse_text(text: &str) -> Result<GridSpec, ImportError> {
     let cell = cell_size(line, tokens[2])?;
     let rows = read_rows(&mut lines, line, width, height, TEXT_CELLS, |c| match c {
         '.' => Some(b'.'),
-        '#' | '?' => Some(b'#'),
+        '#' => Some(b'#'),
+        '?' => Some(unknown),
         _ => None,
     })?;
     Ok(GridSpec {

@@ -17,7 +17,7 @@ use serde_json::json;
 
 use super::keeper::StopReason;
 use super::{Worker, finish_stopped};
-use crate::compare::{ComparisonRow, compare_counted};
+use crate::compare::{ComparisonRow, compare_planned};
 use crate::nav::{ControllerConfig, ControllerSpec};
 use crate::scenario::{Scenario, ScenarioSpec};
 use crate::store::ClaimedJob;
@@ -60,6 +60,9 @@ pub struct ComparisonPayload {
     pub seeds: Vec<u64>,
     /// Step limit of each run.
     pub max_steps: u64,
+    /// The planner of every run (absent: the map-less default).
+    #[serde(default, skip_serializing_if = "crate::plan::is_none")]
+    pub planner: crate::plan::PlannerSpec,
 }
 
 /// The table as stored: `{"results": [row, …]}`, controller-major. A
@@ -113,16 +116,17 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let keeper = worker.keep_lease(&job);
     let flags = keeper.flags();
     let (pool, stop) = (Arc::clone(&worker.pool), Arc::clone(&flags.stop));
-    let (seeds, max_steps) = (payload.seeds.clone(), payload.max_steps);
+    let (seeds, max_steps, planner) = (payload.seeds.clone(), payload.max_steps, payload.planner);
     let computed = tokio::task::spawn_blocking(move || {
         let mut by_scenario = Vec::with_capacity(scenarios.len());
         for scenario in &scenarios {
             if stop.load(Ordering::Acquire) {
                 return None;
             }
-            let (cells, steps) = compare_counted(
+            let (cells, steps) = compare_planned(
                 std::slice::from_ref(scenario),
                 &controllers,
+                &planner,
                 &seeds,
                 max_steps,
                 &pool,

@@ -31,7 +31,7 @@ use super::keeper::StopReason;
 use super::{Worker, finish_stopped};
 use crate::nav::ControllerSpec;
 use crate::scenario::ScenarioSpec;
-use crate::sim::{EpisodeReport, ObserveFn, Sample, run_episode};
+use crate::sim::{EpisodeReport, ObserveFn, Sample};
 use crate::store::ClaimedJob;
 
 /// Samples per stored trajectory chunk. Every chunk but an attempt's last
@@ -61,6 +61,10 @@ pub struct EpisodePayload {
     /// not serialized, so uncapped payloads are the bytes they always were.
     #[serde(default = "every_sample", skip_serializing_if = "is_every_sample")]
     pub stored_every: u64,
+    /// The planner (`crate::plan`); the map-less default is not serialized,
+    /// so payloads without one are the bytes they always were.
+    #[serde(default, skip_serializing_if = "crate::plan::is_none")]
+    pub planner: crate::plan::PlannerSpec,
 }
 
 fn every_sample() -> u64 {
@@ -166,7 +170,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
 
     let (tx, mut rx) = mpsc::channel::<ChunkBytes>(4);
     let stop = Arc::clone(&flags.stop);
-    let (seed, max_steps) = (payload.seed, payload.max_steps);
+    let (seed, max_steps, planner) = (payload.seed, payload.max_steps, payload.planner);
     let mut decimator = Decimator::new(payload.stored_every);
     let simulation = tokio::task::spawn_blocking(move || -> (EpisodeReport, u64) {
         let mut controller = controller.instantiate();
@@ -196,13 +200,17 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 ControlFlow::Continue(())
             }
         });
-        let report = run_episode(
+        let mut report = crate::sim::run_planned_episode(
             &scenario,
             controller.as_mut(),
+            &planner,
             seed,
             max_steps,
             &mut observer,
         );
+        if !planner.is_none() {
+            report = report.with_path_efficiency(&scenario);
+        }
         // The stored path ends where the robot ended. The buffer holds
         // fewer than CHUNK_SAMPLES here (a full one was sent), so the last
         // chunk stays within CHUNK_SAMPLES.
@@ -342,7 +350,7 @@ mod tests {
         let scenario = spec.build().expect("valid");
         let mut controller = crate::nav::ControllerConfig::default().instantiate();
         let mut all: Vec<Sample> = Vec::new();
-        run_episode(&scenario, controller.as_mut(), 1, 2_000, &mut all);
+        crate::sim::run_episode(&scenario, controller.as_mut(), 1, 2_000, &mut all);
         assert!(all.len() > 100);
         for every in [1, 2, 7, 10, all.len() as u64 - 1, all.len() as u64, 5_000] {
             let mut decimator = Decimator::new(every);
@@ -373,9 +381,11 @@ mod tests {
             seed: 3,
             max_steps: 30_000,
             stored_every: 1,
+            planner: crate::plan::PlannerSpec::None,
         };
         let value = serde_json::to_value(&payload).unwrap();
         assert!(value.get("stored_every").is_none());
+        assert!(value.get("planner").is_none(), "no planner, no field");
         let back: EpisodePayload = serde_json::from_value(value.clone()).unwrap();
         assert_eq!(back.stored_every, 1);
         let capped = EpisodePayload {

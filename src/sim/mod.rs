@@ -27,6 +27,7 @@ pub use sensing::{Senses, standard_normal};
 
 use crate::geometry::{Pose, sin_cos, wrap_angle};
 use crate::nav::{Controller, Mode, Observation};
+use crate::plan::{Planner, PlannerSpec};
 use crate::scenario::Scenario;
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
@@ -94,6 +95,30 @@ pub fn run_episode<O: Observer + ?Sized>(
     max_steps: u64,
     observer: &mut O,
 ) -> EpisodeReport {
+    run_planned_episode(
+        scenario,
+        controller,
+        &PlannerSpec::None,
+        seed,
+        max_steps,
+        observer,
+    )
+}
+
+/// [`run_episode`] with a planner. With [`PlannerSpec::None`] it is exactly
+/// `run_episode`; with a global planner, each cycle the planner sees the
+/// ranges and the pose first (marking echoes, replanning) and the
+/// controller's real target is its carrot, while the goal test stays on the
+/// true goal (`crate::plan`).
+pub fn run_planned_episode<O: Observer + ?Sized>(
+    scenario: &Scenario,
+    controller: &mut dyn Controller,
+    planner: &PlannerSpec,
+    seed: u64,
+    max_steps: u64,
+    observer: &mut O,
+) -> EpisodeReport {
+    let mut planner = planner.global().map(|p| Planner::new(scenario, p));
     let robot = &scenario.robot;
     let world = &scenario.world;
     let dt = robot.control_period;
@@ -124,11 +149,12 @@ pub fn run_episode<O: Observer + ?Sized>(
         } else {
             *senses.sense(world, pose, &mut rng)
         };
+        let planned = planner.as_mut().map(|p| p.step(t, pose, &ranges));
         let decision = controller.decide(&Observation {
             t,
             dt,
             pose,
-            goal,
+            goal: planned.as_ref().map_or(goal, |p| p.carrot),
             ranges: &ranges,
         });
         let tel = decision.telemetry;
@@ -183,6 +209,9 @@ pub fn run_episode<O: Observer + ?Sized>(
             target_angle: tel.target_angle,
             steer: tel.steer,
             clearance,
+            waypoint: planned.as_ref().map(|p| [p.carrot.x, p.carrot.y]),
+            planner: planned.as_ref().map(|p| p.state),
+            plan: planned.and_then(|p| p.event),
         };
         let flow = observer.on_sample(&sample);
         if let Some(outcome) = ended {
@@ -233,9 +262,27 @@ pub fn run_episode<O: Observer + ?Sized>(
         m.min_clearance_m = clearance;
         m.mean_clearance_m = clearance;
     }
+    if let Some(p) = &planner {
+        m.replans = Some(p.replans());
+    }
     EpisodeReport {
         outcome,
         metrics: m,
+    }
+}
+
+impl EpisodeReport {
+    /// Fills `metrics.path_efficiency` when the goal was reached: the
+    /// shortest collision-free path for the body on the true world over the
+    /// distance driven (at most 1). One A* on the truth; the episode job and
+    /// `culdesac run` call it for planned episodes (comparisons have their
+    /// own per-scenario efficiency column).
+    pub fn with_path_efficiency(mut self, scenario: &Scenario) -> EpisodeReport {
+        if self.outcome == Some(Outcome::ReachedGoal) && self.metrics.path_length_m > 0.0 {
+            self.metrics.path_efficiency = crate::shortest::shortest_path_length(scenario)
+                .map(|l| (l / self.metrics.path_length_m).min(1.0));
+        }
+        self
     }
 }
 

@@ -8,6 +8,7 @@
 
 use crate::fuzzy::Grades;
 use crate::nav::Mode;
+use crate::plan::{PlanEvent, PlannerState};
 use crate::robot::SONAR_COUNT;
 use serde::{Deserialize, Serialize, Serializer};
 use utoipa::ToSchema;
@@ -35,6 +36,19 @@ fn ser_grades<S: Serializer>(g: &Grades, s: S) -> Result<S::Ok, S::Error> {
         no: round6(g.no),
     }
     .serialize(s)
+}
+
+fn ser_point<S: Serializer>(p: &Option<[f64; 2]>, s: S) -> Result<S::Ok, S::Error> {
+    p.map(|q| q.map(round6)).serialize(s)
+}
+
+fn ser_plan<S: Serializer>(p: &Option<PlanEvent>, s: S) -> Result<S::Ok, S::Error> {
+    p.as_ref()
+        .map(|e| PlanEvent {
+            reason: e.reason,
+            path: e.path.iter().map(|q| q.map(round6)).collect(),
+        })
+        .serialize(s)
 }
 
 /// One control cycle.
@@ -83,6 +97,26 @@ pub struct Sample {
     /// Body clearance to the nearest obstacle (saturates at the sensing horizon), metres.
     #[serde(serialize_with = "ser6")]
     pub clearance: f64,
+    /// With a global planner: the carrot on the path, `[x, y]` metres — the
+    /// controller's real target this cycle. Absent without a planner.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        serialize_with = "ser_point"
+    )]
+    #[schema(value_type = Option<Vec<f64>>)]
+    pub waypoint: Option<[f64; 2]>,
+    /// With a global planner: following the path, or without one. Absent without a planner.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner: Option<PlannerState>,
+    /// With a global planner, on the cycle a plan was made (the first, and
+    /// each replan): why, and the path. Absent on every other cycle.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        serialize_with = "ser_plan"
+    )]
+    pub plan: Option<PlanEvent>,
 }
 
 /// How an episode ended.
@@ -148,4 +182,13 @@ pub struct Metrics {
     pub max_abs_delta_rad: f64,
     /// Distance from the goal at the end, metres.
     pub final_goal_distance_m: f64,
+    /// With a global planner: plans made after the first. Absent without one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replans: Option<u32>,
+    /// With a global planner, when the goal was reached: the shortest
+    /// collision-free path for the body on the true world (`crate::shortest`)
+    /// over the distance driven, at most 1 (episodes and `culdesac run`;
+    /// comparison rows have their own `path_efficiency`). Absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path_efficiency: Option<f64>,
 }

@@ -18,7 +18,7 @@ use super::genome::from_genome;
 use crate::ga::Fitness;
 use crate::nav::{GeneticFuzzy, NavigatorParams};
 use crate::scenario::Scenario;
-use crate::sim::{EpisodeReport, Outcome, run_episode};
+use crate::sim::{EpisodeReport, Outcome};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// The score of one episode (see the module docs).
@@ -50,6 +50,7 @@ pub struct NavigationFitness {
     seeds: Vec<u64>,
     max_steps: u64,
     base: NavigatorParams,
+    planner: crate::plan::PlannerSpec,
     cancel: Option<std::sync::Arc<AtomicBool>>,
     /// Control cycles simulated by every evaluation so far (a count the
     /// caller may read; it does not affect any score).
@@ -70,9 +71,16 @@ impl NavigationFitness {
             seeds,
             max_steps,
             base,
+            planner: crate::plan::PlannerSpec::None,
             cancel: None,
             steps: AtomicU64::new(0),
         }
+    }
+
+    /// Runs every episode under `planner` (default none).
+    pub fn with_planner(mut self, planner: crate::plan::PlannerSpec) -> Self {
+        self.planner = planner;
+        self
     }
 
     /// Makes evaluations return early once `flag` is set (the GA then
@@ -102,7 +110,14 @@ impl NavigationFitness {
                     return f64::MIN;
                 }
                 let mut controller = GeneticFuzzy::new(*params);
-                let report = run_episode(scenario, &mut controller, seed, self.max_steps, &mut ());
+                let report = crate::sim::run_planned_episode(
+                    scenario,
+                    &mut controller,
+                    &self.planner,
+                    seed,
+                    self.max_steps,
+                    &mut (),
+                );
                 self.steps
                     .fetch_add(report.metrics.steps, Ordering::Relaxed);
                 total += episode_score(&report, d0);

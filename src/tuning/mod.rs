@@ -70,6 +70,9 @@ pub struct TuningConfig {
     /// Noise seeds each genome is evaluated with, per scenario (default [1, 2]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub episode_seeds: Option<Vec<u64>>,
+    /// The planner every episode runs with (default none; `crate::plan`).
+    #[serde(default, skip_serializing_if = "crate::plan::is_none")]
+    pub planner: crate::plan::PlannerSpec,
 }
 
 fn default_population() -> usize {
@@ -93,6 +96,7 @@ impl Default for TuningConfig {
             blx_alpha: None,
             max_steps: None,
             episode_seeds: None,
+            planner: crate::plan::PlannerSpec::None,
         }
     }
 }
@@ -171,6 +175,11 @@ impl TuningConfig {
             "/scenarios",
             format!("a tuning run uses 1 to {MAX_SCENARIOS} scenarios, got {scenario_count}"),
         );
+        if let Err(e) = self.planner.validate() {
+            for f in e.under("/planner").0 {
+                v.error(f.pointer, f.message);
+            }
+        }
         let episodes = self.episodes(scenario_count);
         v.check(
             episodes <= MAX_EPISODES,
@@ -206,7 +215,8 @@ impl Tuning {
             config.episode_seeds(),
             config.max_steps(),
             NavigatorParams::default(),
-        );
+        )
+        .with_planner(config.planner);
         Ok(Tuning { ga, fitness })
     }
 

@@ -1,13 +1,15 @@
 //! Occupancy grids to rectangles.
 //!
-//! Runs of occupied cells in a row are merged, then runs with the same column
+//! Unknown cells (`?`) are occupied here, as the maps README asks of a
+//! ground robot (a planner's optimistic view maps them to free first, see
+//! [`super::WorldSpec::build_optimistic`]). Runs of occupied cells in a row are merged, then runs with the same column
 //! span in consecutive rows are merged into one rectangle. A 512×512 maze
 //! becomes a few thousand rectangles instead of a quarter of a million boxes.
 
 use super::GridSpec;
 use crate::geometry::Point;
 
-/// Merges the `#` cells of `rows` (top row first) into rectangles of cells:
+/// Merges the `#` (and `?`) cells of `rows` (top row first) into rectangles of cells:
 /// `(row_top, row_bottom_inclusive, col_start, col_end_exclusive)`.
 pub fn merge_occupied_runs(rows: &[&[u8]]) -> Vec<(usize, usize, usize, usize)> {
     let mut done = Vec::new();
@@ -17,9 +19,9 @@ pub fn merge_occupied_runs(rows: &[&[u8]]) -> Vec<(usize, usize, usize, usize)> 
         let mut runs = Vec::new();
         let mut c = 0;
         while c < row.len() {
-            if row[c] == b'#' {
+            if matches!(row[c], b'#' | b'?') {
                 let start = c;
-                while c < row.len() && row[c] == b'#' {
+                while c < row.len() && matches!(row[c], b'#' | b'?') {
                     c += 1;
                 }
                 runs.push((start, c));

@@ -183,6 +183,26 @@ impl Solid {
 }
 
 impl WorldSpec {
+    /// [`WorldSpec::build`] with the grid's unknown cells (`?`) free: the
+    /// optimistic view a planner takes of a known map (as move_base does by
+    /// default). Without `?` cells it is `build`.
+    pub fn build_optimistic(&self) -> Result<World, crate::validation::ValidationErrors> {
+        let unknown = self
+            .grid
+            .as_ref()
+            .is_some_and(|g| g.rows.iter().any(|r| r.contains('?')));
+        if !unknown {
+            return self.build();
+        }
+        let mut spec = self.clone();
+        if let Some(grid) = &mut spec.grid {
+            for row in &mut grid.rows {
+                *row = row.replace('?', ".");
+            }
+        }
+        spec.build()
+    }
+
     /// Validates the spec (pointers relative to the world object) and builds it.
     pub fn build(&self) -> Result<World, crate::validation::ValidationErrors> {
         validate::validate(self)?;

@@ -55,7 +55,9 @@ pub enum ObstacleSpec {
     },
 }
 
-/// An occupancy grid: `#` occupied, `.` free; the first row is the top (largest y).
+/// An occupancy grid: `#` occupied, `.` free, `?` unknown (occupied in a
+/// `world`, free for the planner in a `known_world`); the first row is the
+/// top (largest y).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GridSpec {
@@ -65,7 +67,7 @@ pub struct GridSpec {
     /// World position of the grid's lower-left corner (as in ROS map_server).
     #[schema(value_type = Xy)]
     pub origin: [f64; 2],
-    /// Rows of equal length (1 to 4096 cells of `#` or `.`), top row first;
+    /// Rows of equal length (1 to 4096 cells of `#`, `.` or `?`), top row first;
     /// at most 4096 rows and 4 194 304 cells in all.
     #[schema(value_type = Vec<GridRow>, min_items = 1, max_items = 4096)]
     pub rows: Vec<String>,
@@ -102,8 +104,10 @@ impl utoipa::PartialSchema for GridRow {
             .schema_type(Type::String)
             .min_length(Some(1))
             .max_length(Some(MAX_GRID_SIDE))
-            .pattern(Some("^[#.]+$"))
-            .description(Some("Cells left to right: `#` occupied, `.` free."))
+            .pattern(Some("^[#.?]+$"))
+            .description(Some(
+                "Cells left to right: `#` occupied, `.` free, `?` unknown.",
+            ))
             .into()
     }
 }

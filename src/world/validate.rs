@@ -214,12 +214,15 @@ fn grid_cells(v: &mut Validator, grid: &GridSpec) -> usize {
             );
             return 0;
         }
-        if let Some(c) = row.bytes().position(|b| b != b'#' && b != b'.') {
+        if let Some(c) = row
+            .bytes()
+            .position(|b| b != b'#' && b != b'.' && b != b'?')
+        {
             let ch = row[c..].chars().next().unwrap_or('?');
             v.error(
                 format!("{at}/rows/{r}"),
                 format!(
-                    "row {r}, column {c}: unknown cell {ch:?} (use '#' for occupied, '.' for free)"
+                    "row {r}, column {c}: unknown cell {ch:?} (use '#' for occupied, '.' for free, '?' for unknown)"
                 ),
             );
             return 0;
