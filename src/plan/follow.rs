@@ -2,8 +2,8 @@
 //! (module docs of [`crate::plan`]).
 
 use super::costmap::Costmap;
-use super::{GlobalParams, STALL_PROGRESS};
-use crate::geometry::{Point, Pose, Vector, sin_cos};
+use super::{ALIGN_DONE, GlobalParams, STALL_PROGRESS};
+use crate::geometry::{Point, Pose, Vector, atan2, sin_cos, wrap_angle};
 use crate::robot::{Robot, SONAR_COUNT, rotate, to_world};
 use crate::scenario::Scenario;
 use serde::{Deserialize, Serialize};
@@ -31,6 +31,8 @@ pub enum PlannerState {
     Following,
     /// No path on what is known and seen: the controller steers to the goal.
     NoPath,
+    /// Turning in place toward the carrot after a plan.
+    Aligning,
 }
 
 /// A plan made during a step: why, and the path (empty when none was found).
@@ -53,6 +55,9 @@ pub struct PlanStep {
     pub state: PlannerState,
     /// The plan made this step, if one was.
     pub event: Option<PlanEvent>,
+    /// While aligning: the carrot's angle off the heading, radians (the
+    /// simulator turns in place instead of driving).
+    pub turn: Option<f64>,
 }
 
 /// The planner's state for one episode.
@@ -74,6 +79,7 @@ pub struct Planner {
     last_plan_at: f64,
     pending: Option<PlanReason>,
     planned: bool,
+    aligning: Option<bool>,
     replans: u32,
     origins: [Vector; SONAR_COUNT],
     axes: [Vector; SONAR_COUNT],
@@ -114,6 +120,7 @@ impl Planner {
             last_plan_at: f64::NEG_INFINITY,
             pending: None,
             planned: false,
+            aligning: None,
             replans: 0,
             origins,
             axes,
@@ -218,6 +225,7 @@ impl Planner {
         self.best_at = t;
         self.last_plan_at = t;
         self.pending = None;
+        self.aligning = None;
         if self.planned {
             self.replans += 1;
         }
@@ -280,6 +288,7 @@ impl Planner {
                 carrot: self.goal,
                 state: PlannerState::NoPath,
                 event,
+                turn: None,
             };
         }
         let end = self.length();
@@ -289,10 +298,23 @@ impl Planner {
         while at > least && !self.map.line_clear(here, self.point_at(at), need) {
             at = (at - self.map.cell()).max(least);
         }
+        let carrot = self.point_at(at);
+        let off = wrap_angle(atan2(carrot.y - here.y, carrot.x - here.x) - pose.theta);
+        // Decided once per plan (None = not yet), then held until aligned.
+        let aligning = match self.aligning {
+            None => off.abs() > self.p.align_angle,
+            Some(a) => a && off.abs() > ALIGN_DONE,
+        };
+        self.aligning = Some(aligning);
         PlanStep {
-            carrot: self.point_at(at),
-            state: PlannerState::Following,
+            carrot,
+            state: if aligning {
+                PlannerState::Aligning
+            } else {
+                PlannerState::Following
+            },
             event,
+            turn: aligning.then_some(off),
         }
     }
 }

@@ -47,6 +47,14 @@
 //! - a sonar echo, marked in the costmap, makes a cell of the remaining
 //!   path lethal (*blocked*).
 //!
+//! **Aligning**: after each plan, when the carrot lies more than
+//! `align_angle` off the heading (the start heading faces the goal, not the
+//! path; a replan may turn the way round), the robot turns in place toward
+//! it until it is within [`ALIGN_DONE`] — the rotate-in-place of move_base's
+//! local planners. The navigator only ever drives forward at 25 mm/s or
+//! more, so without this it creeps into the wall it faces while it turns.
+//! A disc turning in place touches nothing.
+//!
 //! No two plans are made less than `min_replan_interval` apart (a trigger
 //! in between waits for it). Each echo nearer than the controller's clip is
 //! marked as a point obstacle on the beam's axis (a sonar cone cannot say
@@ -68,6 +76,8 @@ use utoipa::ToSchema;
 
 /// Progress along the path that resets the stall timer, metres.
 pub const STALL_PROGRESS: f64 = 0.2;
+/// Aligning ends when the carrot is this close to the heading, radians (15°).
+pub const ALIGN_DONE: f64 = crate::geometry::deg(15.0);
 
 /// The planner an episode runs with: `none` (the paper's map-less
 /// navigator, the default) or `global`.
@@ -111,6 +121,11 @@ pub struct GlobalParams {
     /// Mark sonar echoes in the planner's map and replan when they block
     /// the path (true).
     pub mark_echoes: bool,
+    /// After a plan, when the carrot lies more than this off the heading,
+    /// the robot first turns in place toward it (until within 15°), radians,
+    /// 0.3–3.15 (1.05, 60°); above π it never does.
+    #[schema(minimum = 0.3, maximum = 3.15)]
+    pub align_angle: f64,
 }
 
 impl Default for GlobalParams {
@@ -123,6 +138,7 @@ impl Default for GlobalParams {
             deviation: 1.0,
             min_replan_interval: 2.0,
             mark_echoes: true,
+            align_angle: crate::geometry::deg(60.0),
         }
     }
 }
@@ -170,6 +186,13 @@ impl GlobalParams {
             600.0,
             &format!("{at}/min_replan_interval"),
             "min_replan_interval",
+        );
+        v.in_range(
+            self.align_angle,
+            0.3,
+            3.15,
+            &format!("{at}/align_angle"),
+            "align_angle",
         );
     }
 }

@@ -79,6 +79,9 @@ pub struct EpisodeReport {
     pub metrics: Metrics,
 }
 
+/// A planner's in-place turn toward its path commands the angle off over this, seconds.
+const ALIGN_TIME: f64 = 0.5;
+
 /// Speeds below this count toward `stall_time_s`, m/s.
 const SLOW: f64 = 0.005;
 
@@ -178,10 +181,13 @@ pub fn run_planned_episode<O: Observer + ?Sized>(
             None
         };
         if ended.is_none() {
-            let v_cmd = decision.v.clamp(-robot.max_speed, robot.max_speed);
-            let w_cmd = decision
-                .omega
-                .clamp(-robot.max_turn_rate, robot.max_turn_rate);
+            // A planner aligning the robot with a new path turns it in place.
+            let (v_want, w_want) = match planned.as_ref().and_then(|p| p.turn) {
+                Some(off) => (0.0, off / ALIGN_TIME),
+                None => (decision.v, decision.omega),
+            };
+            let v_cmd = v_want.clamp(-robot.max_speed, robot.max_speed);
+            let w_cmd = w_want.clamp(-robot.max_turn_rate, robot.max_turn_rate);
             let limit = if v_cmd.abs() > v.abs() {
                 robot.max_acceleration
             } else {
