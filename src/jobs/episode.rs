@@ -20,6 +20,7 @@
 //! 1 (every episode of at most `cap − 1` steps) nothing changes: every
 //! sample is stored, and the payload is serialized as before.
 
+use std::borrow::Cow;
 use std::ops::ControlFlow;
 use std::sync::Arc;
 
@@ -95,12 +96,16 @@ pub fn stored_stride(max_steps: u64, cap: u64) -> u64 {
 
 /// Picks the samples to store: indices 0, k, 2k, … as they come, and
 /// remembers the latest sample it did not keep so the run's last sample can
-/// be stored after it ends.
+/// be stored after it ends. A plan (`Sample::plan`, a global planner's
+/// path) made on a skipped cycle rides on the next stored sample — the
+/// latest plan when several were skipped — so a decimated trajectory still
+/// shows every path the robot followed from then on.
 #[derive(Debug)]
 struct Decimator {
     every: u64,
     next: u64,
     unkept_last: Option<Sample>,
+    unkept_plan: Option<crate::plan::PlanEvent>,
 }
 
 impl Decimator {
@@ -109,25 +114,41 @@ impl Decimator {
             every: every.max(1),
             next: 0,
             unkept_last: None,
+            unkept_plan: None,
         }
     }
 
-    /// Whether to store this sample (the next one of the run).
-    fn keep(&mut self, sample: &Sample) -> bool {
+    /// The sample to store for this cycle (the next one of the run), if any.
+    fn keep<'a>(&mut self, sample: &'a Sample) -> Option<Cow<'a, Sample>> {
         let index = self.next;
         self.next += 1;
         if index.is_multiple_of(self.every) {
             self.unkept_last = None;
-            true
+            Some(self.with_unkept_plan(Cow::Borrowed(sample)))
         } else {
+            if sample.plan.is_some() {
+                self.unkept_plan.clone_from(&sample.plan);
+            }
             self.unkept_last = Some(sample.clone());
-            false
+            None
+        }
+    }
+
+    fn with_unkept_plan<'a>(&mut self, sample: Cow<'a, Sample>) -> Cow<'a, Sample> {
+        match self.unkept_plan.take() {
+            Some(plan) if sample.plan.is_none() => {
+                let mut owned = sample.into_owned();
+                owned.plan = Some(plan);
+                Cow::Owned(owned)
+            }
+            _ => sample,
         }
     }
 
     /// The run's last sample, if [`Decimator::keep`] did not store it.
     fn take_unkept_last(&mut self) -> Option<Sample> {
-        self.unkept_last.take()
+        let last = self.unkept_last.take()?;
+        Some(self.with_unkept_plan(Cow::Owned(last)).into_owned())
     }
 }
 
@@ -178,9 +199,9 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         let mut in_buffer = 0u32;
         let mut total = 0u64;
         let mut observer = ObserveFn(|sample: &Sample| {
-            if decimator.keep(sample) {
+            if let Some(kept) = decimator.keep(sample) {
                 // Serialising a Sample (numbers and enums) cannot fail.
-                let _ = serde_json::to_writer(&mut buffer, sample);
+                let _ = serde_json::to_writer(&mut buffer, kept.as_ref());
                 buffer.push(b'\n');
                 in_buffer += 1;
                 total += 1;
@@ -354,8 +375,11 @@ mod tests {
         assert!(all.len() > 100);
         for every in [1, 2, 7, 10, all.len() as u64 - 1, all.len() as u64, 5_000] {
             let mut decimator = Decimator::new(every);
-            let mut stored: Vec<Sample> =
-                all.iter().filter(|s| decimator.keep(s)).cloned().collect();
+            let mut stored: Vec<Sample> = all
+                .iter()
+                .filter_map(|s| decimator.keep(s))
+                .map(Cow::into_owned)
+                .collect();
             stored.extend(decimator.take_unkept_last());
             let mut expected: Vec<Sample> = all.iter().step_by(every as usize).cloned().collect();
             if !(all.len() as u64 - 1).is_multiple_of(every) {
@@ -369,6 +393,55 @@ mod tests {
             );
             assert_eq!(stored.len() as u64, kept(all.len() as u64, every));
         }
+    }
+
+    #[test]
+    fn a_plan_made_on_a_skipped_cycle_rides_on_the_next_stored_sample() {
+        // A wall the known map lacks: the start plan, then replans.
+        let spec: ScenarioSpec = serde_json::from_value(json!({
+            "world": {"obstacles": [{"type": "segment", "from": [-1.5, 2], "to": [1.5, 2]}]},
+            "known_world": {"obstacles": []},
+            "start": {"x": 0, "y": 0, "theta": std::f64::consts::FRAC_PI_2},
+            "goal": {"x": 0, "y": 4}
+        }))
+        .unwrap();
+        let scenario = spec.build().expect("valid");
+        let mut controller = crate::nav::ControllerConfig::default().instantiate();
+        let mut all: Vec<Sample> = Vec::new();
+        let planner = crate::plan::PlannerSpec::from_kind("global").unwrap();
+        crate::sim::run_planned_episode(
+            &scenario,
+            controller.as_mut(),
+            &planner,
+            1,
+            20_000,
+            &mut all,
+        );
+        let plans = |samples: &[Sample]| -> Vec<crate::plan::PlanEvent> {
+            samples.iter().filter_map(|s| s.plan.clone()).collect()
+        };
+        let made = plans(&all);
+        assert!(made.len() >= 2, "the unmapped wall forces a replan");
+        let skipped = all
+            .iter()
+            .enumerate()
+            .filter(|(i, s)| s.plan.is_some() && !(*i as u64).is_multiple_of(7))
+            .count();
+        assert!(
+            skipped > 0,
+            "some plan falls on a skipped cycle at stride 7"
+        );
+        // Plans are at least min_replan_interval (20 cycles) apart, so at a
+        // stride of 7 each one rides on its own stored sample.
+        let mut decimator = Decimator::new(7);
+        let mut stored: Vec<Sample> = all
+            .iter()
+            .filter_map(|s| decimator.keep(s))
+            .map(Cow::into_owned)
+            .collect();
+        stored.extend(decimator.take_unkept_last());
+        assert_eq!(plans(&stored), made);
+        assert_eq!(stored.len() as u64, kept(all.len() as u64, 7));
     }
 
     #[test]
