@@ -21,6 +21,7 @@ mod import;
 mod metrics;
 mod openapi;
 mod paging;
+mod planner;
 mod processes;
 mod restart;
 mod scenarios;
