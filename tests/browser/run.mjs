@@ -132,6 +132,31 @@ test('deep link with ?t= opens the player at that time', async () => {
   await page.done();
 });
 
+// A global planner on a map that lacks a wall (issue 14): the player draws each plan.
+test('player of a planned episode shows its plans and replans', async () => {
+  const e = await api('POST', '/v1/episodes', {
+    scenario: {
+      name: 'wrong map',
+      world: { obstacles: [{ type: 'segment', from: [-1.5, 2], to: [1.5, 2] }] },
+      known_world: { obstacles: [] },
+      start: { x: 0, y: 0, theta: Math.PI / 2 }, goal: { x: 0, y: 4 },
+    },
+    planner: { kind: 'global' }, seed: 1, max_steps: 20000,
+  });
+  const done = await finished('episodes', e.id);
+  assert.ok(done.metrics.replans >= 1, JSON.stringify(done.metrics));
+  const page = await open(VIEWPORTS.desktop);
+  await page.goto(`/ui/episodes/${e.id}?t=${done.metrics.time_s.toFixed(1)}`);
+  await page.locator('[data-testid=outcome]', { hasText: 'reached_goal' }).waitFor();
+  await page.waitForFunction((n) => window.culdesacPlayerStats.plans === n && window.culdesacPlayerStats.frames > 2,
+    done.metrics.replans + 1);
+  assert.match(await page.locator('#metrics').textContent(), new RegExp(`replans${done.metrics.replans}`));
+  await page.waitForTimeout(300);
+  assert.match(await page.locator('#now').textContent(), /planner(following|aligning|no path) · plan \d+ of \d+/);
+  await shot(page, 'player-planned');
+  await page.done();
+});
+
 // The editor, like a user: buttons, fields, the keyboard and the mouse.
 const U = [[[-1, 1], [-1, 3]], [[-1, 3], [1, 3]], [[1, 3], [1, 1]]]; // checked with `culdesac run`
 async function openEditor(page, href = '/ui/new') {

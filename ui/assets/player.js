@@ -3,11 +3,11 @@
 // and, when its `end` event arrives, is the stored replay (same samples, final metrics).
 
 import { getJson, ndjson, sse, ApiError, notice, describe } from './api.js';
-import { Track, WorldView, worldFromScenario, PALETTE } from './world.js';
+import { Track, WorldView, worldFromScenario, PALETTE, PLANNER_STATES } from './world.js';
 import { TimePlot } from './plots.js';
 
 const $ = (id) => document.getElementById(id);
-const FIELDS = 't,x,y,theta,v,omega,ranges,grades,mode,delta,turn_sum';
+const FIELDS = 't,x,y,theta,v,omega,ranges,grades,mode,delta,turn_sum,waypoint,planner,plan';
 const FINISHED = new Set(['completed', 'failed', 'cancelled']);
 const METRICS = [
   ['time_s', 'simulated time', (v) => `${v.toFixed(1)} s`],
@@ -21,6 +21,8 @@ const METRICS = [
   ['virtual_episodes', 'virtual episodes', (v) => String(v)],
   ['max_abs_delta_rad', 'max |δ|', (v) => `${((v * 180) / Math.PI).toFixed(0)}°`],
   ['final_goal_distance_m', 'final goal distance', (v) => `${v.toFixed(2)} m`],
+  ['replans', 'replans', (v) => String(v)], // with a global planner only
+  ['path_efficiency', 'path efficiency', (v) => v.toFixed(2)],
 ];
 
 function fillList(dl, pairs) {
@@ -32,7 +34,7 @@ function fillList(dl, pairs) {
 }
 
 /** Frames drawn and the time spent drawing them, for a frames-per-second script. */
-const stats = { frames: 0, drawMs: 0, samples: 0 };
+const stats = { frames: 0, drawMs: 0, samples: 0, plans: 0 };
 window.culdesacPlayerStats = stats;
 
 export function showPlayer(id, url) {
@@ -83,7 +85,7 @@ export function showPlayer(id, url) {
     $('player-sub').textContent = `episode ${e.id} · seed ${e.seed} · ${e.status}${e.stored_every > 1 ? ` · every ${e.stored_every}th sample stored` : ''}`;
     $('outcome').textContent = e.outcome ?? (e.status === 'failed' ? 'failed' : '—');
     $('status').textContent = e.error ? `${e.status}: ${e.error}` : e.status;
-    fillList($('metrics'), e.metrics ? METRICS.map(([k, label, f]) => [label, f(e.metrics[k])]) : []);
+    fillList($('metrics'), e.metrics ? METRICS.filter(([k]) => e.metrics[k] != null).map(([k, label, f]) => [label, f(e.metrics[k])]) : []);
   }
 
   // The scenario as the episode resolved it (inline or named), even if since deleted.
@@ -136,6 +138,7 @@ export function showPlayer(id, url) {
       ['δ', deg(track.delta[i])],
       ['turn_sum', deg(track.turn[i])],
       ['sonar (m)', [...track.ranges.subarray(i * 8, i * 8 + 8)].map((r) => (Number.isNaN(r) ? '–' : r.toFixed(2))).join(' ')],
+      ...(track.planner[i] ? [['planner', `${PLANNER_STATES[track.planner[i] - 1].replace('_', ' ')} · plan ${track.planAt(i) + 1} of ${track.plans.length}`]] : []),
     ]);
     $('world').setAttribute('aria-label', `Robot at x ${track.x[i].toFixed(2)} m, y ${track.y[i].toFixed(2)} m, heading ${deg(track.theta[i])}, at ${track.t[i].toFixed(1)} s, steering to the ${track.mode[i] ? 'virtual' : 'real'} target`);
   }
@@ -163,7 +166,7 @@ export function showPlayer(id, url) {
     const started = performance.now();
     st.view.draw(i);
     st.plots.forEach((p) => p.draw(st.time));
-    stats.frames += 1; stats.drawMs += performance.now() - started; stats.samples = track.n;
+    stats.frames += 1; stats.drawMs += performance.now() - started; stats.samples = track.n; stats.plans = track.plans.length;
     if (document.activeElement !== scrub || st.playing) scrub.value = String(st.time);
     clock.textContent = `${st.time.toFixed(1)} s / ${track.end.toFixed(1)} s`;
     if (now - st.lastNow > 100) { readout(i); st.lastNow = now; }

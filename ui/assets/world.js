@@ -1,6 +1,6 @@
 // The world canvas: obstacles (polygons, segments, circles, grid cells), the goal, the path so
 // far coloured by mode, the robot to scale with its heading, its eight sonar beams and the
-// virtual target. Also the trajectory store (typed arrays) and where the world comes from:
+// virtual target; with a global planner, its plans (earlier ones faint) and its carrot. Also the trajectory store (typed arrays) and where the world comes from:
 // the episode's scenario (GET /v1/episodes/{id}/scenario).
 
 export const PALETTE = { // Okabe–Ito, safe for the common colour-vision deficiencies
@@ -18,9 +18,17 @@ const DEFAULT_ROBOT = { body_radius: 0.23, beam_width: deg(15), beam_rays: 5 };
 /** The fuzzy controllers' sonar clip (paper: 0.30 m): a null range saw nothing within it. */
 const CLIP = 0.3;
 
+/** A sample's `planner` field; the track stores its index + 1 (0: no planner). */
+export const PLANNER_STATES = ['following', 'aligning', 'no_path'];
+
 /** The samples of a trajectory in growable typed arrays (about 150 bytes per sample). */
 export class Track {
-  constructor() { this.n = 0; this.cap = 0; this.grow(1024); }
+  constructor() {
+    this.n = 0; this.cap = 0;
+    /** A global planner's plans, in order: { i (sample index), reason, path: [[x, y], …] }. */
+    this.plans = [];
+    this.grow(1024);
+  }
   grow(cap) {
     const f64 = ['t', 'x', 'y', 'theta'];
     const f32 = ['v', 'omega', 'delta', 'turn'];
@@ -29,6 +37,8 @@ export class Track {
     const m = new Uint8Array(cap); if (this.mode) m.set(this.mode.subarray(0, this.n)); this.mode = m;
     const g = new Float32Array(cap * 6); if (this.grades) g.set(this.grades.subarray(0, this.n * 6)); this.grades = g;
     const r = new Float32Array(cap * 8); if (this.ranges) r.set(this.ranges.subarray(0, this.n * 8)); this.ranges = r;
+    const w = new Float64Array(cap * 2); if (this.waypoint) w.set(this.waypoint.subarray(0, this.n * 2)); this.waypoint = w;
+    const p = new Uint8Array(cap); if (this.planner) p.set(this.planner.subarray(0, this.n)); this.planner = p;
     this.cap = cap;
   }
   push(s) {
@@ -40,7 +50,17 @@ export class Track {
     const g = s.grades || {};
     ['r', 'rf', 'f', 'lf', 'l', 'no'].forEach((k, j) => { this.grades[i * 6 + j] = g[k] ?? 0; });
     for (let j = 0; j < 8; j += 1) { const v = s.ranges?.[j]; this.ranges[i * 8 + j] = v == null ? NaN : v; }
+    // With a global planner: the carrot (NaN without one), the planner's state, each plan.
+    this.waypoint[i * 2] = s.waypoint ? s.waypoint[0] : NaN; this.waypoint[i * 2 + 1] = s.waypoint ? s.waypoint[1] : NaN;
+    this.planner[i] = PLANNER_STATES.indexOf(s.planner) + 1;
+    if (s.plan) this.plans.push({ i, reason: s.plan.reason, path: s.plan.path });
     this.n += 1;
+  }
+  /** The index in `plans` of the plan in force at sample i (-1 when none). */
+  planAt(i) {
+    let lo = 0; let hi = this.plans.length;
+    while (lo < hi) { const mid = (lo + hi) >> 1; if (this.plans[mid].i <= i) lo = mid + 1; else hi = mid; }
+    return lo - 1;
   }
   /** The index of the last sample at or before time t (0 when none). */
   indexAt(time) {
@@ -229,7 +249,18 @@ export class WorldView {
     let lo = 0; let hi = this.keptN;
     while (lo < hi) { const mid = (lo + hi) >> 1; if (this.kept[mid] <= i) lo = mid + 1; else hi = mid; }
     const count = lo;
-    g.lineWidth = 2.5 * d; g.lineJoin = 'round'; g.lineCap = 'round';
+    g.lineJoin = 'round'; g.lineCap = 'round';
+    // A global planner's plans: the earlier ones faint, the one in force dashed.
+    const current = t.planAt(i);
+    for (let p = 0; p <= current; p += 1) {
+      const path = t.plans[p].path;
+      if (path.length < 2) continue;
+      g.beginPath();
+      path.forEach(([px, py], j) => (j ? g.lineTo(this.px(px), this.py(py)) : g.moveTo(this.px(px), this.py(py))));
+      if (p === current) { g.setLineDash([6 * d, 4 * d]); g.strokeStyle = PALETTE.goal; g.lineWidth = 2 * d; } else { g.strokeStyle = 'rgba(0,158,115,0.3)'; g.lineWidth = 1.2 * d; }
+      g.stroke(); g.setLineDash([]);
+    }
+    g.lineWidth = 2.5 * d;
     if (count) {
       let k = this.kept[0]; let mode = t.mode[k];
       g.beginPath(); g.moveTo(this.px(t.x[k]), this.py(t.y[k]));
@@ -256,6 +287,12 @@ export class WorldView {
       const s = 7 * d;
       g.beginPath(); g.moveTo(vx, vy - s); g.lineTo(vx + s, vy); g.lineTo(vx, vy + s); g.lineTo(vx - s, vy); g.closePath();
       g.fillStyle = PALETTE.vt; g.fill(); g.strokeStyle = '#000'; g.lineWidth = d; g.stroke();
+    }
+    // The planner's carrot: the controller's real target this cycle.
+    const wx = t.waypoint[i * 2]; const wy = t.waypoint[i * 2 + 1];
+    if (!Number.isNaN(wx)) {
+      g.beginPath(); g.arc(this.px(wx), this.py(wy), 5 * d, 0, 2 * Math.PI);
+      g.fillStyle = PALETTE.goal; g.fill(); g.strokeStyle = '#000'; g.lineWidth = d; g.stroke();
     }
     // Sonar beams: cones of the beam width out to the range; dotted to the clip when nothing echoed.
     const cos = Math.cos(th); const sin = Math.sin(th);
