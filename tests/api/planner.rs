@@ -82,22 +82,31 @@ async fn without_a_planner_nothing_new_appears_in_episodes_samples_or_metrics() 
         assert!(e["metrics"].get("path_efficiency").is_none(), "{e}");
     }
     assert_eq!(a["metrics"], b["metrics"]);
-    let ta = app
-        .get(&format!("/v1/episodes/{plain}/trajectory"))
-        .await
-        .bytes()
-        .await
-        .unwrap();
-    let tb = app
-        .get(&format!("/v1/episodes/{none}/trajectory"))
-        .await
-        .bytes()
-        .await
-        .unwrap();
+    // NDJSON is the samples alone: byte for byte. The JSON body also names
+    // its episode: the same once the ids are swapped.
+    let body = |id: String, accept: &'static str| {
+        let request = app
+            .client
+            .get(app.url(&format!("/v1/episodes/{id}/trajectory")))
+            .header("accept", accept);
+        async move {
+            let response = request.send().await.unwrap();
+            assert_eq!(response.status(), 200);
+            response.bytes().await.unwrap()
+        }
+    };
+    let ta = body(plain.clone(), "application/x-ndjson").await;
+    let tb = body(none.clone(), "application/x-ndjson").await;
     assert_eq!(
         ta, tb,
         "{{\"kind\":\"none\"}} is the default, byte for byte"
     );
+    let ja = body(plain.clone(), "application/json").await;
+    let jb = body(none.clone(), "application/json").await;
+    let jb = String::from_utf8(jb.to_vec())
+        .unwrap()
+        .replace(&none, &plain);
+    assert_eq!(String::from_utf8(ja.to_vec()).unwrap(), jb);
     let text = String::from_utf8(ta.to_vec()).unwrap();
     assert!(!text.contains("waypoint") && !text.contains("\"plan"));
     app.stop().await;
