@@ -36,7 +36,7 @@ use tokio::sync::broadcast;
 
 use super::keeper::StopFlags;
 use super::{Hub, IDLE_POLL, Worker};
-use crate::compare::compare_counted;
+use crate::compare::compare_planned;
 use crate::ga::evaluate;
 use crate::scenario::ScenarioSpec;
 use crate::store::{ChunkKey, ChunkState, ClaimedChunk, JobKind, LeaseToken};
@@ -50,7 +50,12 @@ enum Evaluator {
         fitness: Box<NavigationFitness>,
         stop: Arc<AtomicBool>,
     },
-    Comparison(super::comparison::Built, Vec<u64>, u64),
+    Comparison(
+        super::comparison::Built,
+        Vec<u64>,
+        u64,
+        crate::plan::PlannerSpec,
+    ),
 }
 
 /// Builds what evaluates chunks of a job with `payload`.
@@ -81,6 +86,7 @@ fn evaluator(kind: JobKind, payload: &Value) -> Result<Evaluator, String> {
                 built,
                 payload.seeds,
                 payload.max_steps,
+                payload.planner,
             ))
         }
         JobKind::Episode => Err("episodes are not fanned out".to_owned()),
@@ -108,7 +114,7 @@ fn evaluate_chunk(
                 json!({ "fitness": scores })
             }))
         }
-        Evaluator::Comparison(built, seeds, max_steps) => {
+        Evaluator::Comparison(built, seeds, max_steps, planner) => {
             let (scenarios, controllers) = built;
             let index = |field: &str, len: usize| {
                 input[field]
@@ -122,9 +128,10 @@ fn evaluate_chunk(
             if stop.load(Ordering::Acquire) {
                 return Ok(None);
             }
-            let (rows, steps) = compare_counted(
+            let (rows, steps) = compare_planned(
                 std::slice::from_ref(&scenarios[s]),
                 std::slice::from_ref(&controllers[c]),
+                planner,
                 seeds,
                 *max_steps,
                 pool,

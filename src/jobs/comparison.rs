@@ -62,6 +62,9 @@ pub struct ComparisonPayload {
     pub seeds: Vec<u64>,
     /// Step limit of each run.
     pub max_steps: u64,
+    /// The planner of every run (absent: the map-less default).
+    #[serde(default, skip_serializing_if = "crate::plan::is_none")]
+    pub planner: crate::plan::PlannerSpec,
 }
 
 /// A payload's labelled scenarios and controllers, built.

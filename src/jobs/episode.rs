@@ -20,6 +20,7 @@
 //! 1 (every episode of at most `cap − 1` steps) nothing changes: every
 //! sample is stored, and the payload is serialized as before.
 
+use std::borrow::Cow;
 use std::ops::ControlFlow;
 use std::sync::Arc;
 
@@ -31,7 +32,7 @@ use super::keeper::StopReason;
 use super::{Worker, finish_stopped};
 use crate::nav::ControllerSpec;
 use crate::scenario::ScenarioSpec;
-use crate::sim::{EpisodeReport, ObserveFn, Sample, run_episode};
+use crate::sim::{EpisodeReport, ObserveFn, Sample};
 use crate::store::ClaimedJob;
 
 /// Samples per stored trajectory chunk. Every chunk but an attempt's last
@@ -61,6 +62,10 @@ pub struct EpisodePayload {
     /// not serialized, so uncapped payloads are the bytes they always were.
     #[serde(default = "every_sample", skip_serializing_if = "is_every_sample")]
     pub stored_every: u64,
+    /// The planner (`crate::plan`); the map-less default is not serialized,
+    /// so payloads without one are the bytes they always were.
+    #[serde(default, skip_serializing_if = "crate::plan::is_none")]
+    pub planner: crate::plan::PlannerSpec,
 }
 
 fn every_sample() -> u64 {
@@ -91,12 +96,16 @@ pub fn stored_stride(max_steps: u64, cap: u64) -> u64 {
 
 /// Picks the samples to store: indices 0, k, 2k, … as they come, and
 /// remembers the latest sample it did not keep so the run's last sample can
-/// be stored after it ends.
+/// be stored after it ends. A plan (`Sample::plan`, a global planner's
+/// path) made on a skipped cycle rides on the next stored sample — the
+/// latest plan when several were skipped — so a decimated trajectory still
+/// shows every path the robot followed from then on.
 #[derive(Debug)]
 struct Decimator {
     every: u64,
     next: u64,
     unkept_last: Option<Sample>,
+    unkept_plan: Option<crate::plan::PlanEvent>,
 }
 
 impl Decimator {
@@ -105,25 +114,41 @@ impl Decimator {
             every: every.max(1),
             next: 0,
             unkept_last: None,
+            unkept_plan: None,
         }
     }
 
-    /// Whether to store this sample (the next one of the run).
-    fn keep(&mut self, sample: &Sample) -> bool {
+    /// The sample to store for this cycle (the next one of the run), if any.
+    fn keep<'a>(&mut self, sample: &'a Sample) -> Option<Cow<'a, Sample>> {
         let index = self.next;
         self.next += 1;
         if index.is_multiple_of(self.every) {
             self.unkept_last = None;
-            true
+            Some(self.with_unkept_plan(Cow::Borrowed(sample)))
         } else {
+            if sample.plan.is_some() {
+                self.unkept_plan.clone_from(&sample.plan);
+            }
             self.unkept_last = Some(sample.clone());
-            false
+            None
+        }
+    }
+
+    fn with_unkept_plan<'a>(&mut self, sample: Cow<'a, Sample>) -> Cow<'a, Sample> {
+        match self.unkept_plan.take() {
+            Some(plan) if sample.plan.is_none() => {
+                let mut owned = sample.into_owned();
+                owned.plan = Some(plan);
+                Cow::Owned(owned)
+            }
+            _ => sample,
         }
     }
 
     /// The run's last sample, if [`Decimator::keep`] did not store it.
     fn take_unkept_last(&mut self) -> Option<Sample> {
-        self.unkept_last.take()
+        let last = self.unkept_last.take()?;
+        Some(self.with_unkept_plan(Cow::Owned(last)).into_owned())
     }
 }
 
@@ -166,7 +191,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
 
     let (tx, mut rx) = mpsc::channel::<ChunkBytes>(4);
     let stop = Arc::clone(&flags.stop);
-    let (seed, max_steps) = (payload.seed, payload.max_steps);
+    let (seed, max_steps, planner) = (payload.seed, payload.max_steps, payload.planner);
     let mut decimator = Decimator::new(payload.stored_every);
     let simulation = tokio::task::spawn_blocking(move || -> (EpisodeReport, u64) {
         let mut controller = controller.instantiate();
@@ -174,9 +199,9 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         let mut in_buffer = 0u32;
         let mut total = 0u64;
         let mut observer = ObserveFn(|sample: &Sample| {
-            if decimator.keep(sample) {
+            if let Some(kept) = decimator.keep(sample) {
                 // Serialising a Sample (numbers and enums) cannot fail.
-                let _ = serde_json::to_writer(&mut buffer, sample);
+                let _ = serde_json::to_writer(&mut buffer, kept.as_ref());
                 buffer.push(b'\n');
                 in_buffer += 1;
                 total += 1;
@@ -196,13 +221,17 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 ControlFlow::Continue(())
             }
         });
-        let report = run_episode(
+        let mut report = crate::sim::run_planned_episode(
             &scenario,
             controller.as_mut(),
+            &planner,
             seed,
             max_steps,
             &mut observer,
         );
+        if !planner.is_none() {
+            report = report.with_path_efficiency(&scenario);
+        }
         // The stored path ends where the robot ended. The buffer holds
         // fewer than CHUNK_SAMPLES here (a full one was sent), so the last
         // chunk stays within CHUNK_SAMPLES.
@@ -342,12 +371,15 @@ mod tests {
         let scenario = spec.build().expect("valid");
         let mut controller = crate::nav::ControllerConfig::default().instantiate();
         let mut all: Vec<Sample> = Vec::new();
-        run_episode(&scenario, controller.as_mut(), 1, 2_000, &mut all);
+        crate::sim::run_episode(&scenario, controller.as_mut(), 1, 2_000, &mut all);
         assert!(all.len() > 100);
         for every in [1, 2, 7, 10, all.len() as u64 - 1, all.len() as u64, 5_000] {
             let mut decimator = Decimator::new(every);
-            let mut stored: Vec<Sample> =
-                all.iter().filter(|s| decimator.keep(s)).cloned().collect();
+            let mut stored: Vec<Sample> = all
+                .iter()
+                .filter_map(|s| decimator.keep(s))
+                .map(Cow::into_owned)
+                .collect();
             stored.extend(decimator.take_unkept_last());
             let mut expected: Vec<Sample> = all.iter().step_by(every as usize).cloned().collect();
             if !(all.len() as u64 - 1).is_multiple_of(every) {
@@ -364,6 +396,55 @@ mod tests {
     }
 
     #[test]
+    fn a_plan_made_on_a_skipped_cycle_rides_on_the_next_stored_sample() {
+        // A wall the known map lacks: the start plan, then replans.
+        let spec: ScenarioSpec = serde_json::from_value(json!({
+            "world": {"obstacles": [{"type": "segment", "from": [-1.5, 2], "to": [1.5, 2]}]},
+            "known_world": {"obstacles": []},
+            "start": {"x": 0, "y": 0, "theta": std::f64::consts::FRAC_PI_2},
+            "goal": {"x": 0, "y": 4}
+        }))
+        .unwrap();
+        let scenario = spec.build().expect("valid");
+        let mut controller = crate::nav::ControllerConfig::default().instantiate();
+        let mut all: Vec<Sample> = Vec::new();
+        let planner = crate::plan::PlannerSpec::from_kind("global").unwrap();
+        crate::sim::run_planned_episode(
+            &scenario,
+            controller.as_mut(),
+            &planner,
+            1,
+            20_000,
+            &mut all,
+        );
+        let plans = |samples: &[Sample]| -> Vec<crate::plan::PlanEvent> {
+            samples.iter().filter_map(|s| s.plan.clone()).collect()
+        };
+        let made = plans(&all);
+        assert!(made.len() >= 2, "the unmapped wall forces a replan");
+        let skipped = all
+            .iter()
+            .enumerate()
+            .filter(|(i, s)| s.plan.is_some() && !(*i as u64).is_multiple_of(7))
+            .count();
+        assert!(
+            skipped > 0,
+            "some plan falls on a skipped cycle at stride 7"
+        );
+        // Plans are at least min_replan_interval (20 cycles) apart, so at a
+        // stride of 7 each one rides on its own stored sample.
+        let mut decimator = Decimator::new(7);
+        let mut stored: Vec<Sample> = all
+            .iter()
+            .filter_map(|s| decimator.keep(s))
+            .map(Cow::into_owned)
+            .collect();
+        stored.extend(decimator.take_unkept_last());
+        assert_eq!(plans(&stored), made);
+        assert_eq!(stored.len() as u64, kept(all.len() as u64, 7));
+    }
+
+    #[test]
     fn a_stride_of_one_is_not_serialized_and_old_payloads_read_as_one() {
         let payload = EpisodePayload {
             scenario: crate::builtin::builtin("u").expect("built-in"),
@@ -373,9 +454,11 @@ mod tests {
             seed: 3,
             max_steps: 30_000,
             stored_every: 1,
+            planner: crate::plan::PlannerSpec::None,
         };
         let value = serde_json::to_value(&payload).unwrap();
         assert!(value.get("stored_every").is_none());
+        assert!(value.get("planner").is_none(), "no planner, no field");
         let back: EpisodePayload = serde_json::from_value(value.clone()).unwrap();
         assert_eq!(back.stored_every, 1);
         let capped = EpisodePayload {

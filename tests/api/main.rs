@@ -22,6 +22,7 @@ mod import;
 mod metrics;
 mod openapi;
 mod paging;
+mod planner;
 mod processes;
 mod restart;
 mod scenarios;
