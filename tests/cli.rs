@@ -211,6 +211,48 @@ fn tune_resumed_from_a_saved_state_ends_where_an_uninterrupted_run_does() {
 }
 
 #[test]
+fn a_cmaes_tune_resumed_from_its_saved_state_ends_where_an_uninterrupted_run_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let cmaes = ["--algorithm", "cmaes", "--initial-sigma", "0.2"];
+    let with = |more: &[&str]| [&cmaes[..], more].concat();
+    let full = tune(dir.path(), "full.json", "4", &with(&["--threads", "2"]));
+    let state = dir.path().join("partial.state.json");
+    let state_arg = state.to_str().unwrap();
+    tune(
+        dir.path(),
+        "partial.json",
+        "2",
+        &with(&["--state", state_arg, "--threads", "1"]),
+    );
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state).unwrap()).unwrap();
+    assert_eq!(saved["made_from"]["algorithm"], "cmaes");
+    assert!(saved["state"]["covariance"].is_array(), "{saved}");
+    let resumed = tune(
+        dir.path(),
+        "resumed.json",
+        "4",
+        &with(&["--resume", state_arg, "--threads", "1"]),
+    );
+    assert_eq!(resumed["params"], full["params"]);
+    assert_eq!(resumed["tuning"], full["tuning"]);
+    assert_eq!(full["tuning"]["algorithm"], "cmaes");
+    // 1 + 4 · 6 evaluations; σ₀ as given, μ by default ⌊6/2⌋.
+    assert_eq!(full["tuning"]["evaluations"], 25);
+    assert_eq!(full["tuning"]["cmaes"]["initial_sigma"], 0.2);
+    assert_eq!(full["tuning"]["cmaes"]["mu"], 3);
+
+    // The CMA-ES state is not resumed as a GA run.
+    let out = dir.path().join("ga.json");
+    let mut args = tune_args(out.to_str().unwrap(), "4");
+    args.extend(["--resume", state_arg]);
+    let result = culdesac(&args);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("algorithm: saved cmaes, given ga"), "{stderr}");
+}
+
+#[test]
 fn tune_refuses_to_resume_a_state_saved_with_other_scenarios_or_settings() {
     let dir = tempfile::tempdir().unwrap();
     let state = dir.path().join("partial.state.json");

@@ -1,4 +1,5 @@
-//! `/v1/tuning-jobs`: tune the navigator with the GA, watch it, cancel it.
+//! `/v1/tuning-jobs`: tune the navigator with the GA or CMA-ES, watch it,
+//! cancel it.
 //!
 //! Submission resolves the training scenarios (inline or by id) into the
 //! job's payload, so the job's result depends on its request alone. Progress
@@ -32,11 +33,20 @@ use crate::tuning::TuningConfig;
 use crate::validation::ValidationErrors;
 
 /// A request to tune the `genetic_fuzzy` navigator. Give `scenario_ids` or
-/// `scenarios` (1 to 32), and the GA settings.
+/// `scenarios` (1 to 32), the algorithm (`ga`, the default, or `cmaes`) and
+/// its settings. The GA-only fields (`tournament_size`, `crossover_rate`,
+/// `mutation_rate`, `mutation_sigma`, `elitism`, `blx_alpha`) are refused
+/// with `cmaes`, and `cmaes` with the GA.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"scenario_ids": ["u"], "population": 4, "generations": 2, "seed": 1}))]
 pub struct TuningRequest {
+    /// The optimiser: `ga` (default) or `cmaes`.
+    #[serde(default)]
+    pub algorithm: Option<crate::tuning::Algorithm>,
+    /// CMA-ES settings (with `"algorithm": "cmaes"` only).
+    #[serde(default)]
+    pub cmaes: Option<crate::tuning::CmaesSettings>,
     /// Stored scenario ids or built-in names, e.g. `["u", "snail"]` (1 to 32).
     #[serde(default)]
     #[schema(min_items = 1, max_items = 32)]
@@ -45,7 +55,8 @@ pub struct TuningRequest {
     #[serde(default)]
     #[schema(min_items = 1, max_items = 32)]
     pub scenarios: Option<Vec<ScenarioSpec>>,
-    /// Individuals per generation, 4 to 512 (default 24).
+    /// Genomes per generation, 4 to 512: the GA's population (default 24),
+    /// CMA-ES's λ (default 4 + ⌊3 ln 16⌋ = 12).
     #[serde(default)]
     #[schema(minimum = 4, maximum = 512)]
     pub population: Option<usize>,
@@ -53,7 +64,7 @@ pub struct TuningRequest {
     #[serde(default)]
     #[schema(minimum = 1, maximum = 1000)]
     pub generations: Option<usize>,
-    /// Seed of the GA (default 0). Same request, same controller.
+    /// Seed of the GA or CMA-ES (default 0). Same request, same controller.
     #[serde(default)]
     pub seed: Option<u64>,
     /// Tournament size, 1 to `population` (default 3).
@@ -93,8 +104,13 @@ pub struct TuningRequest {
 impl TuningRequest {
     fn config(&self) -> TuningConfig {
         let d = TuningConfig::default();
+        let algorithm = self.algorithm.unwrap_or_default();
         TuningConfig {
-            population: self.population.unwrap_or(d.population),
+            algorithm,
+            cmaes: self.cmaes.clone(),
+            population: self
+                .population
+                .unwrap_or_else(|| algorithm.default_population()),
             generations: self.generations.unwrap_or(d.generations),
             seed: self.seed.unwrap_or(d.seed),
             tournament_size: self.tournament_size,
@@ -120,6 +136,10 @@ pub struct TuningProgress {
     pub best_fitness: Option<f64>,
     /// Mean fitness of the last completed generation.
     pub mean_fitness: Option<f64>,
+    /// CMA-ES only: the step size σ of the last completed generation, as a
+    /// fraction of each gene's range (absent for the GA).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
 }
 
 /// A tuning job.
@@ -141,7 +161,7 @@ pub struct TuningJob {
     pub scenario_ids: Option<Vec<String>>,
     /// Number of training scenarios.
     pub scenario_count: usize,
-    /// The GA settings, defaults filled in.
+    /// The settings (`algorithm` is left out for the GA).
     #[schema(value_type = Object)]
     pub config: Value,
     /// Why it failed, if it did.
@@ -180,6 +200,7 @@ fn from_job(job: &JobRecord) -> Result<TuningJob, ApiError> {
             generations: payload.config.generations,
             best_fitness: number("best_fitness"),
             mean_fitness: number("mean_fitness"),
+            sigma: number("sigma"),
         },
         controller_id: job.controller_id.clone(),
         result: job.result.clone(),
@@ -204,7 +225,9 @@ async fn find_job(state: &AppState, caller: &Caller, id: &str) -> Result<JobReco
 /// (a killed server's job resumes from its last stored generation and ends
 /// with the same controller). Limits: 1 to 32 scenarios, 1 to 8 episode
 /// seeds, population 4–512, generations 1–1000, `max_steps` 1–100 000, and
-/// population × generations × scenarios × seeds ≤ 2 000 000 episodes. When
+/// population × generations × scenarios × seeds ≤ 2 000 000 episodes
+/// (CMA-ES: one more genome, its initial mean; `cmaes.initial_sigma` in
+/// (0, 1], `cmaes.mu` 1 to ⌊population/2⌋). When
 /// 16 tuning jobs are queued or running (the default capacity), 503 with
 /// `Retry-After`.
 #[utoipa::path(
@@ -396,7 +419,8 @@ async fn cancel_tuning_job(
 ///
 /// First the stored `generation` events (`id` = event number, data
 /// `{"generation", "completed", "generations", "best_fitness",
-/// "mean_fitness", "diversity", "evaluations", "best_genome"}`: `generation`
+/// "mean_fitness", "diversity", "evaluations", "best_genome"}`, and for
+/// CMA-ES `"sigma"`, the step size the generation was sampled with: `generation`
 /// is the GA's 0-based index, `completed` the 1-based count that the job's
 /// `progress.generation` and the event `id` show), then new ones as they are stored, then
 /// exactly one final event: `completed` (`{"controller_id", "result"}`),

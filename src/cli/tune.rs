@@ -1,13 +1,13 @@
-//! `culdesac tune`: GA tuning of the navigator from the command line, with a
+//! `culdesac tune`: GA or CMA-ES tuning of the navigator from the command line, with a
 //! progress bar on a terminal and plain progress lines otherwise. The state
 //! after every generation is saved, so `--resume` continues an interrupted
 //! run and ends exactly where an uninterrupted one does.
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use culdesac::ga::{GaState, StepError};
+use culdesac::ga::StepError;
 use culdesac::scenario::{Scenario, ScenarioSpec};
-use culdesac::tuning::{Tuning, TuningConfig};
+use culdesac::tuning::{Algorithm, CmaesSettings, TunerState, Tuning, TuningConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -22,13 +22,22 @@ pub struct TuneArgs {
     /// Built-in worlds to train on, comma separated (e.g. u,corner,snail).
     #[arg(long, value_delimiter = ',', group = "training")]
     builtin: Vec<String>,
-    /// Individuals per generation (4–512).
-    #[arg(long, default_value_t = 24)]
-    population: usize,
+    /// The optimiser: ga or cmaes.
+    #[arg(long, default_value = "ga")]
+    algorithm: Algorithm,
+    /// Genomes per generation (4–512): the GA's population (default 24), CMA-ES's λ (default 12).
+    #[arg(long)]
+    population: Option<usize>,
+    /// CMA-ES: initial step size as a fraction of each gene's range, in (0, 1] (default 0.25).
+    #[arg(long)]
+    initial_sigma: Option<f64>,
+    /// CMA-ES: the best samples that move the mean, 1 to population/2 (default population/2).
+    #[arg(long)]
+    mu: Option<usize>,
     /// Generations, the initial one included (1–1000).
     #[arg(long, default_value_t = 20)]
     generations: usize,
-    /// Seed of the GA.
+    /// Seed of the GA or CMA-ES.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Noise seeds each genome is evaluated with, per scenario.
@@ -40,7 +49,7 @@ pub struct TuneArgs {
     /// Where to write the tuned controller (`{"kind", "params", "tuning"}`), readable by `run --params`.
     #[arg(long)]
     out: PathBuf,
-    /// Where to save the GA state after each generation (default: OUT with `.state.json`).
+    /// Where to save the tuning state after each generation (default: OUT with `.state.json`).
     #[arg(long)]
     state: Option<PathBuf>,
     /// Continue from a saved state. The state records the scenarios and settings it was made
@@ -81,7 +90,8 @@ pub(crate) fn read_scenario_list(path: &Path) -> Result<Vec<ScenarioSpec>> {
 #[serde(deny_unknown_fields)]
 struct StateFile {
     made_from: MadeFrom,
-    state: GaState,
+    /// The GA's or CMA-ES's state, read by the tuner of `made_from`.
+    state: serde_json::Value,
 }
 
 /// Everything that decides a tuning run's generations, except the thread
@@ -91,6 +101,11 @@ struct StateFile {
 #[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct MadeFrom {
+    /// Left out for the GA, so state files saved before CMA-ES still resume.
+    #[serde(default, skip_serializing_if = "Algorithm::is_ga")]
+    algorithm: Algorithm,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cmaes: Option<CmaesSettings>,
     scenario_names: Vec<String>,
     /// SHA-256 of the scenarios' JSON, robot overrides applied: two files
     /// with the same names but other walls differ here.
@@ -110,6 +125,16 @@ impl MadeFrom {
                 out.push(format!("{name}: saved {saved}, given {given}"));
             }
         };
+        field(
+            "algorithm",
+            self.algorithm.name().to_owned(),
+            now.algorithm.name().to_owned(),
+        );
+        field(
+            "CMA-ES settings",
+            format!("{:?}", self.cmaes),
+            format!("{:?}", now.cmaes),
+        );
         field(
             "scenarios",
             format!("{:?}", self.scenario_names),
@@ -151,7 +176,7 @@ fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 /// Reads a state saved by `tune` and checks that it was made from `now`.
-fn read_state(path: &Path, now: &MadeFrom) -> Result<GaState> {
+fn read_state(path: &Path, now: &MadeFrom) -> Result<serde_json::Value> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let file: StateFile = serde_json::from_str(&text).with_context(|| {
@@ -209,16 +234,27 @@ fn save_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
 
 pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let (names, scenarios, scenarios_sha256) = load_scenarios(&args)?;
+    let population = args
+        .population
+        .unwrap_or_else(|| args.algorithm.default_population());
+    let cmaes = (args.initial_sigma.is_some() || args.mu.is_some()).then(|| CmaesSettings {
+        initial_sigma: args.initial_sigma,
+        mu: args.mu,
+    });
     let made_from = MadeFrom {
+        algorithm: args.algorithm,
+        cmaes: cmaes.clone(),
         scenario_names: names.clone(),
         scenarios_sha256,
-        population: args.population,
+        population,
         seed: args.seed,
         episode_seeds: args.episode_seeds.clone(),
         max_steps: args.max_steps,
     };
     let config = TuningConfig {
-        population: args.population,
+        algorithm: args.algorithm,
+        cmaes: cmaes.clone(),
+        population,
         generations: args.generations,
         seed: args.seed,
         max_steps: Some(args.max_steps),
@@ -230,13 +266,14 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         .state
         .clone()
         .unwrap_or_else(|| args.out.with_extension("state.json"));
-    let mut state: GaState = match &args.resume {
+    let mut state: TunerState = match &args.resume {
         Some(path) => {
-            let state = read_state(path, &made_from)?;
-            tuning.ga.check_state(&state).with_context(|| {
-                format!("{} does not belong to this tuning run", path.display())
-            })?;
-            state
+            let saved = read_state(path, &made_from)?;
+            tuning
+                .tuner
+                .state_from_json(saved)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("{} does not belong to this tuning run", path.display()))?
         }
         None => tuning.initial_state(),
     };
@@ -262,9 +299,12 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     });
     let defaults_score = tuning.fitness.score_params(tuning.fitness.base());
     let never = || false;
-    while !tuning.ga.is_finished(&state) {
-        let stats = match tuning.ga.step(&mut state, &tuning.fitness, &pool, &never) {
-            Ok(stats) => stats.clone(),
+    while !tuning.tuner.is_finished(&state) {
+        let stats = match tuning
+            .tuner
+            .step(&mut state, &tuning.fitness, &pool, &never)
+        {
+            Ok(stats) => stats,
             Err(StepError::Finished) => break,
             Err(e) => bail!("tuning stopped: {e}"),
         };
@@ -273,10 +313,13 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
             &state_path,
             &serde_json::json!({"made_from": &made_from, "state": &state}),
         )?;
-        let line = format!(
+        let mut line = format!(
             "best {:.2} · mean {:.2} · diversity {:.3}",
             stats.best_fitness, stats.mean_fitness, stats.diversity
         );
+        if let Some(sigma) = stats.sigma {
+            line.push_str(&format!(" · sigma {sigma:.4}"));
+        }
         match &bar {
             Some(bar) => {
                 bar.set_position(state.generation() as u64);
@@ -296,12 +339,12 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         .outcome()
         .context("the run has no evaluated generation")?;
     let params = tuning.params(&outcome.best_genome);
-    let file = serde_json::json!({
+    let mut file = serde_json::json!({
         "kind": "genetic_fuzzy",
         "params": params,
         "tuning": {
             "scenarios": names,
-            "population": args.population,
+            "population": population,
             "generations": args.generations,
             "seed": args.seed,
             "episode_seeds": args.episode_seeds,
@@ -311,6 +354,15 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
             "evaluations": outcome.evaluations,
         }
     });
+    if args.algorithm == Algorithm::Cmaes {
+        file["tuning"]["algorithm"] = serde_json::json!("cmaes");
+        let resolved = config.cmaes_config();
+        file["tuning"]["cmaes"] = serde_json::json!({
+            "initial_sigma": resolved.initial_sigma,
+            "mu": resolved.mu(),
+            "final_sigma": state.sigma(),
+        });
+    }
     save_json(&args.out, &file)?;
     super::print_line(
         &serde_json::json!({"out": args.out, "best_fitness": outcome.best_fitness, "defaults_fitness": defaults_score})

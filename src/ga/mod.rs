@@ -120,6 +120,7 @@
 //! ```
 
 mod bounds;
+mod cmaes;
 mod config;
 mod engine;
 mod error;
@@ -129,6 +130,10 @@ mod random;
 mod state;
 
 pub use bounds::GeneBounds;
+pub use cmaes::{
+    Cmaes, CmaesConfig, CmaesPlan, CmaesState, DEFAULT_INITIAL_SIGMA, INITIAL_SIGMA_LIMITS,
+    default_population as cmaes_default_population,
+};
 pub use config::{
     BLX_ALPHA_LIMITS, Crossover, GENE_MAGNITUDE_LIMIT, GENERATIONS_LIMITS, GENES_LIMITS, GaConfig,
     POPULATION_LIMITS, RATE_LIMITS, SBX_ETA_LIMITS,

@@ -59,27 +59,37 @@ impl GaState {
     /// The statistics of the earliest generation that holds the best
     /// genome found so far (its `best_genome` and `best_fitness`).
     pub fn best(&self) -> Option<&GenerationStats> {
-        self.history.iter().reduce(|best, candidate| {
-            if candidate.best_fitness > best.best_fitness {
-                candidate
-            } else {
-                best
-            }
-        })
+        best_of(&self.history)
     }
 
     /// The best genome found so far, or `None` before generation 0 is
     /// evaluated.
     pub fn outcome(&self) -> Option<GaOutcome> {
-        let best = self.best()?;
-        Some(GaOutcome {
-            best_genome: best.best_genome.clone(),
-            best_fitness: best.best_fitness,
-            found_in_generation: best.generation,
-            generations: self.generation(),
-            evaluations: self.latest().map_or(0, |latest| latest.evaluations),
-        })
+        outcome_of(&self.history)
     }
+}
+
+/// The earliest generation of `history` holding its best genome.
+pub(crate) fn best_of(history: &[GenerationStats]) -> Option<&GenerationStats> {
+    history.iter().reduce(|best, candidate| {
+        if candidate.best_fitness > best.best_fitness {
+            candidate
+        } else {
+            best
+        }
+    })
+}
+
+/// The outcome of a run whose completed generations are `history`.
+pub(crate) fn outcome_of(history: &[GenerationStats]) -> Option<GaOutcome> {
+    let best = best_of(history)?;
+    Some(GaOutcome {
+        best_genome: best.best_genome.clone(),
+        best_fitness: best.best_fitness,
+        found_in_generation: best.generation,
+        generations: history.len(),
+        evaluations: history.last().map_or(0, |latest| latest.evaluations),
+    })
 }
 
 /// What happened in one generation; reported to the progress callback and
@@ -103,6 +113,11 @@ pub struct GenerationStats {
     /// Fitness evaluations so far, this generation included (elites are
     /// not re-evaluated).
     pub evaluations: u64,
+    /// CMA-ES only: the step size `σ` this generation's samples were drawn
+    /// with, as a fraction of each gene's range. Absent for the GA (whose
+    /// states and events are unchanged by it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
 }
 
 impl GenerationStats {
@@ -136,6 +151,7 @@ impl GenerationStats {
             diversity: diversity(population, bounds),
             best_genome: population[best].clone(),
             evaluations,
+            sigma: None,
         }
     }
 }

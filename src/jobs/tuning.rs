@@ -1,13 +1,13 @@
-//! Tuning jobs: the GA one generation at a time, each generation's fitness
+//! Tuning jobs: the GA or CMA-ES ([`Tuner`]) one generation at a time, each generation's fitness
 //! evaluations fanned out as work chunks that the chunk workers of every
 //! process evaluate (`chunks.rs`), each completed generation stored
 //! atomically (event, checkpoint, progress, and the chunks deleted) before
 //! the next starts.
 //!
 //! The worker that claimed the job is the generation's coordinator:
-//! `Ga::plan` gives the genomes, split into chunks of `--chunk-genomes` in
-//! order; when every chunk's fitness values are in, `Ga::reduce` completes
-//! the generation — the same three parts that `Ga::step` is in one process,
+//! `Tuner::plan` gives the genomes, split into chunks of `--chunk-genomes` in
+//! order; when every chunk's fitness values are in, `Tuner::reduce` completes
+//! the generation — the same three parts that `Tuner::step` is in one process,
 //! so the result does not depend on how many workers evaluated the chunks.
 //!
 //! A coordinator that dies mid-generation: the job's lease expires, the
@@ -29,12 +29,12 @@ use serde_json::{Value, json};
 use super::chunks::{Round, wait_round};
 use super::keeper::StopReason;
 use super::{Worker, finish_stopped};
-use crate::ga::{GaState, GenerationStats};
+use crate::ga::GenerationStats;
 use crate::nav::ControllerConfig;
 use crate::scenario::ScenarioSpec;
 use crate::store::ChunkState;
 use crate::store::{ClaimedJob, NewController};
-use crate::tuning::{Tuning, TuningConfig, from_genome};
+use crate::tuning::{Tuner, TunerState, Tuning, TuningConfig, from_genome};
 
 /// What a tuning job runs (its stored payload).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -49,16 +49,29 @@ pub struct TuningPayload {
     pub config: TuningConfig,
 }
 
-/// The progress a tuning job stores after each generation.
+/// The progress a tuning job stores after each generation (CMA-ES adds
+/// `sigma`, the step size the generation was sampled with).
 pub fn progress(stats: &GenerationStats, generations: usize) -> Value {
-    json!({
-        "generation": stats.generation + 1,
-        "generations": generations,
-        "best_fitness": stats.best_fitness,
-        "mean_fitness": stats.mean_fitness,
-        "diversity": stats.diversity,
-        "evaluations": stats.evaluations,
-    })
+    with_sigma(
+        json!({
+            "generation": stats.generation + 1,
+            "generations": generations,
+            "best_fitness": stats.best_fitness,
+            "mean_fitness": stats.mean_fitness,
+            "diversity": stats.diversity,
+            "evaluations": stats.evaluations,
+        }),
+        stats,
+    )
+}
+
+/// `value` with `"sigma"` added when the generation has one (CMA-ES); a
+/// GA's objects are unchanged.
+fn with_sigma(mut value: Value, stats: &GenerationStats) -> Value {
+    if let (Some(sigma), Some(object)) = (stats.sigma, value.as_object_mut()) {
+        object.insert("sigma".to_owned(), json!(sigma));
+    }
+    value
 }
 
 /// The `generation` event of a completed generation.
@@ -68,17 +81,22 @@ pub fn progress(stats: &GenerationStats, generations: usize) -> Value {
 /// GA state), `completed` counts the generations done so far (1-based: the
 /// job's `progress.generation` after this event, and this event's SSE `id`,
 /// since generation events come first in a job's log), of `generations`.
+///
+/// A CMA-ES generation's event also has `sigma`.
 pub fn generation_event(stats: &GenerationStats, generations: usize) -> Value {
-    json!({
-        "generation": stats.generation,
-        "completed": stats.generation + 1,
-        "generations": generations,
-        "best_fitness": stats.best_fitness,
-        "mean_fitness": stats.mean_fitness,
-        "diversity": stats.diversity,
-        "evaluations": stats.evaluations,
-        "best_genome": stats.best_genome,
-    })
+    with_sigma(
+        json!({
+            "generation": stats.generation,
+            "completed": stats.generation + 1,
+            "generations": generations,
+            "best_fitness": stats.best_fitness,
+            "mean_fitness": stats.mean_fitness,
+            "diversity": stats.diversity,
+            "evaluations": stats.evaluations,
+            "best_genome": stats.best_genome,
+        }),
+        stats,
+    )
 }
 
 /// Runs a claimed tuning job to one of its ends.
@@ -108,20 +126,13 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         }
     };
     let fresh = tuning.initial_state();
-    let mut state: GaState = match &job.checkpoint {
+    let mut state: TunerState = match &job.checkpoint {
         None => fresh,
-        Some(saved) => match serde_json::from_value::<GaState>(saved.clone()) {
-            Ok(s) => match tuning.ga.check_state(&s) {
-                Ok(()) => s,
-                Err(e) => {
-                    return worker
-                        .fail(&job, &format!("unusable checkpoint: {e}"))
-                        .await;
-                }
-            },
+        Some(saved) => match tuning.tuner.state_from_json(saved.clone()) {
+            Ok(s) => s,
             Err(e) => {
                 return worker
-                    .fail(&job, &format!("unreadable checkpoint: {e}"))
+                    .fail(&job, &format!("unusable checkpoint: {e}"))
                     .await;
             }
         },
@@ -132,19 +143,19 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     );
     let keeper = worker.keep_lease(&job);
     let flags = keeper.flags();
-    let Tuning { ga, fitness } = tuning;
+    let Tuning { tuner, fitness } = tuning;
     let generations = payload.config.generations;
     let chunk_genomes = worker.chunk_genomes.max(1);
 
-    while !ga.is_finished(&state) {
+    while !tuner.is_finished(&state) {
         if flags.should_stop() {
             break;
         }
-        let plan = match ga.plan(&state) {
+        let plan = match tuner.plan(&state) {
             Ok(plan) => plan,
             Err(e) => {
                 keeper.stop();
-                return worker.fail(&job, &format!("the GA failed: {e}")).await;
+                return worker.fail(&job, &failed(&tuner, &e)).await;
             }
         };
         let generation = plan.generation();
@@ -193,11 +204,11 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 return worker.fail(&job, &e).await;
             }
         };
-        let stats = match ga.reduce(&mut state, plan, &scores) {
-            Ok(stats) => stats.clone(),
+        let stats = match tuner.reduce(&mut state, plan, &scores) {
+            Ok(stats) => stats,
             Err(e) => {
                 keeper.stop();
-                return worker.fail(&job, &format!("the GA failed: {e}")).await;
+                return worker.fail(&job, &failed(&tuner, &e)).await;
             }
         };
         let saved = match serde_json::to_value(&state) {
@@ -205,7 +216,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             Err(e) => {
                 keeper.stop();
                 return worker
-                    .fail(&job, &format!("cannot serialise the GA state: {e}"))
+                    .fail(&job, &format!("cannot serialise the tuning state: {e}"))
                     .await;
             }
         };
@@ -238,7 +249,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     }
     keeper.stop();
 
-    if !ga.is_finished(&state) || flags.reason() == Some(StopReason::LeaseLost) {
+    if !tuner.is_finished(&state) || flags.reason() == Some(StopReason::LeaseLost) {
         return finish_stopped(worker, &job, flags.reason()).await;
     }
     let Some(outcome) = state.outcome() else {
@@ -254,13 +265,18 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 .await;
         }
     };
-    let result = json!({
+    let mut result = json!({
         "best_fitness": outcome.best_fitness,
         "found_in_generation": outcome.found_in_generation,
         "generations": outcome.generations,
         "evaluations": outcome.evaluations,
         "best_genome": outcome.best_genome,
     });
+    if let (Some(sigma), Some(object)) = (state.sigma(), result.as_object_mut()) {
+        // CMA-ES: which algorithm, and the step size it ended with.
+        object.insert("algorithm".to_owned(), json!("cmaes"));
+        object.insert("sigma".to_owned(), json!(sigma));
+    }
     let controller = NewController {
         kind: "genetic_fuzzy".to_owned(),
         params,
@@ -277,6 +293,15 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         Err(e) => tracing::error!(job_id = %id, error = %e, "storing the tuning result failed"),
     }
     worker.hub.notify_changed();
+}
+
+/// The job's error when the optimiser refuses a state or plan (the GA's
+/// message is what it always was).
+fn failed(tuner: &Tuner, e: &crate::ga::StepError) -> String {
+    match tuner {
+        Tuner::Ga(_) => format!("the GA failed: {e}"),
+        Tuner::Cmaes(_) => format!("CMA-ES failed: {e}"),
+    }
 }
 
 /// The fitness of every planned genome, from the chunks' results in index

@@ -1,7 +1,7 @@
 //! Tuning the navigator with the GA (paper §2: "GA optimization of the
-//! functions"): the genome layout ([`genome`]), the fitness ([`fitness`]) and
-//! [`TuningConfig`], the validated request shared by `culdesac tune` and
-//! `POST /v1/tuning-jobs`.
+//! functions") or CMA-ES: the genome layout ([`genome`]), the fitness
+//! ([`fitness`]), the optimiser ([`Tuner`]) and [`TuningConfig`], the
+//! validated request shared by `culdesac tune` and `POST /v1/tuning-jobs`.
 //!
 //! This module joins [`crate::ga`] (which knows nothing of robots) to
 //! [`crate::nav`] and [`crate::sim`]. A tuning run is reproducible: the same
@@ -11,15 +11,21 @@
 
 pub mod fitness;
 pub mod genome;
+mod tuner;
 
 pub use fitness::{NavigationFitness, episode_score};
 pub use genome::{GENES, from_genome, to_genome};
+pub use tuner::{Tuner, TunerPlan, TunerState};
 
-use crate::ga::{Crossover, Ga, GaConfig, GaState, GeneBounds};
+use crate::ga::{
+    Cmaes, CmaesConfig, Crossover, DEFAULT_INITIAL_SIGMA, Ga, GaConfig, GaError, GeneBounds,
+    cmaes_default_population,
+};
 use crate::nav::NavigatorParams;
 use crate::scenario::Scenario;
 use crate::validation::{ValidationErrors, Validator};
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 /// Most scenarios in one tuning run.
 pub const MAX_SCENARIOS: usize = 32;
@@ -33,11 +39,79 @@ pub const DEFAULT_TUNING_STEPS: u64 = 15_000;
 /// (`population × generations × scenarios × seeds`).
 pub const MAX_EPISODES: u64 = 2_000_000;
 
-/// The GA settings of a tuning run; every field but the scenarios has a default.
+/// Which optimiser a tuning run uses.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Algorithm {
+    /// The genetic algorithm (the default, and the only one before CMA-ES).
+    #[default]
+    Ga,
+    /// CMA-ES (`crate::ga::Cmaes`).
+    Cmaes,
+}
+
+impl Algorithm {
+    /// `"ga"` or `"cmaes"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ga => "ga",
+            Self::Cmaes => "cmaes",
+        }
+    }
+
+    /// Whether this is the GA (the default, left out of stored settings).
+    pub fn is_ga(&self) -> bool {
+        *self == Self::Ga
+    }
+
+    /// The default genomes per generation: the GA's 24, or CMA-ES's
+    /// `4 + ⌊3 ln n⌋` = 12 for the 16 genes.
+    pub fn default_population(self) -> usize {
+        match self {
+            Self::Ga => default_population(),
+            Self::Cmaes => cmaes_default_population(GENES.len()),
+        }
+    }
+}
+
+impl std::str::FromStr for Algorithm {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        match text {
+            "ga" => Ok(Self::Ga),
+            "cmaes" => Ok(Self::Cmaes),
+            other => Err(format!("unknown algorithm {other:?}: ga or cmaes")),
+        }
+    }
+}
+
+/// CMA-ES settings beyond `population` (λ), `generations` and `seed`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CmaesSettings {
+    /// Initial step size σ₀ as a fraction of each gene's range, in (0, 1] (default 0.25).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub initial_sigma: Option<f64>,
+    /// μ, the best samples that move the mean, 1 to ⌊population/2⌋ (default ⌊population/2⌋).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1, maximum = 256)]
+    pub mu: Option<usize>,
+}
+
+/// The settings of a tuning run; every field but the scenarios has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TuningConfig {
-    /// Individuals per generation (4–512, default 24).
+    /// The optimiser (default `ga`; left out when it is the GA, so GA
+    /// settings are stored as they always were).
+    #[serde(default, skip_serializing_if = "Algorithm::is_ga")]
+    pub algorithm: Algorithm,
+    /// CMA-ES settings (only with `algorithm: cmaes`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cmaes: Option<CmaesSettings>,
+    /// Genomes per generation: the GA's population, CMA-ES's λ (4–512,
+    /// default 24; [`Algorithm::default_population`] for CMA-ES).
     #[serde(default = "default_population")]
     pub population: usize,
     /// Generations, the initial one included (1–1000, default 20).
@@ -82,6 +156,8 @@ fn default_generations() -> usize {
 impl Default for TuningConfig {
     fn default() -> Self {
         TuningConfig {
+            algorithm: Algorithm::Ga,
+            cmaes: None,
             population: default_population(),
             generations: default_generations(),
             seed: 0,
@@ -116,6 +192,33 @@ impl TuningConfig {
         }
     }
 
+    /// The CMA-ES configuration (meaningful with `algorithm: cmaes`).
+    pub fn cmaes_config(&self) -> CmaesConfig {
+        let settings = self.cmaes.clone().unwrap_or_default();
+        CmaesConfig {
+            population: self.population,
+            mu: settings.mu,
+            initial_sigma: settings.initial_sigma.unwrap_or(DEFAULT_INITIAL_SIGMA),
+            generations: self.generations,
+            seed: self.seed,
+        }
+    }
+
+    /// The GA-only settings that are set, with their pointers.
+    fn ga_only_fields(&self) -> Vec<&'static str> {
+        let set = [
+            ("/tournament_size", self.tournament_size.is_some()),
+            ("/crossover_rate", self.crossover_rate.is_some()),
+            ("/mutation_rate", self.mutation_rate.is_some()),
+            ("/mutation_sigma", self.mutation_sigma.is_some()),
+            ("/elitism", self.elitism.is_some()),
+            ("/blx_alpha", self.blx_alpha.is_some()),
+        ];
+        set.into_iter()
+            .filter_map(|(pointer, on)| on.then_some(pointer))
+            .collect()
+    }
+
     /// Step limit per episode.
     pub fn max_steps(&self) -> u64 {
         self.max_steps.unwrap_or(DEFAULT_TUNING_STEPS)
@@ -126,11 +229,13 @@ impl TuningConfig {
         self.episode_seeds.clone().unwrap_or_else(|| vec![1, 2])
     }
 
-    /// Episodes the whole run evaluates: population × generations ×
-    /// scenarios × seeds.
+    /// Episodes the whole run may evaluate: population × generations
+    /// (plus CMA-ES's initial mean) × scenarios × seeds.
     pub fn episodes(&self, scenario_count: usize) -> u64 {
+        let extra = u64::from(self.algorithm == Algorithm::Cmaes);
         (self.population as u64)
             .saturating_mul(self.generations as u64)
+            .saturating_add(extra)
             .saturating_mul(scenario_count as u64)
             .saturating_mul(self.episode_seeds().len() as u64)
     }
@@ -139,17 +244,43 @@ impl TuningConfig {
     /// the request's fields (`/population`, `/blx_alpha`, …).
     pub fn validate(&self, scenario_count: usize) -> Result<(), ValidationErrors> {
         let mut v = Validator::new();
-        if let Err(e) = self.ga_config().validate() {
-            let (field, message) = match &e {
-                crate::ga::GaError::Invalid { field, .. } => (field.to_string(), e.to_string()),
-                other => (String::new(), other.to_string()),
-            };
-            let field = if field == "crossover.alpha" {
-                "blx_alpha".to_string()
-            } else {
-                field
-            };
-            v.error(format!("/{field}"), message);
+        let field_of = |e: &GaError| match e {
+            GaError::Invalid { field, .. } => field.to_string(),
+            GaError::State(_) => String::new(),
+        };
+        match self.algorithm {
+            Algorithm::Ga => {
+                if let Err(e) = self.ga_config().validate() {
+                    let field = match field_of(&e).as_str() {
+                        "crossover.alpha" => "blx_alpha".to_string(),
+                        other => other.to_string(),
+                    };
+                    v.error(format!("/{field}"), e.to_string());
+                }
+                v.check(
+                    self.cmaes.is_none(),
+                    "/cmaes",
+                    "cmaes settings apply to \"algorithm\": \"cmaes\" only",
+                );
+            }
+            Algorithm::Cmaes => {
+                for pointer in self.ga_only_fields() {
+                    v.error(
+                        pointer,
+                        format!(
+                            "{} is a GA setting; it does not apply to \"algorithm\": \"cmaes\"",
+                            &pointer[1..]
+                        ),
+                    );
+                }
+                if let Err(e) = self.cmaes_config().validate() {
+                    let field = match field_of(&e).as_str() {
+                        field @ ("mu" | "initial_sigma") => format!("cmaes/{field}"),
+                        other => other.to_string(),
+                    };
+                    v.error(format!("/{field}"), e.to_string());
+                }
+            }
         }
         let steps = self.max_steps();
         v.check(
@@ -183,10 +314,10 @@ impl TuningConfig {
     }
 }
 
-/// A ready-to-run tuning: the GA and the fitness it maximises.
+/// A ready-to-run tuning: the optimiser and the fitness it maximises.
 pub struct Tuning {
-    /// The GA over [`GENES`].
-    pub ga: Ga,
+    /// The GA or CMA-ES over [`GENES`].
+    pub tuner: Tuner,
     /// The fitness.
     pub fitness: NavigationFitness,
 }
@@ -199,25 +330,40 @@ impl Tuning {
     ) -> Result<Tuning, ValidationErrors> {
         config.validate(scenarios.len())?;
         let bounds: Vec<GeneBounds> = GENES.iter().map(|g| GeneBounds::new(g.lo, g.hi)).collect();
-        let ga = Ga::new(config.ga_config(), bounds)
-            .map_err(|e| ValidationErrors::one("", e.to_string()))?;
+        let invalid = |e: GaError| ValidationErrors::one("", e.to_string());
+        let tuner = match config.algorithm {
+            Algorithm::Ga => Tuner::Ga(Ga::new(config.ga_config(), bounds).map_err(invalid)?),
+            Algorithm::Cmaes => {
+                Tuner::Cmaes(Cmaes::new(config.cmaes_config(), bounds).map_err(invalid)?)
+            }
+        };
         let fitness = NavigationFitness::new(
             scenarios,
             config.episode_seeds(),
             config.max_steps(),
             NavigatorParams::default(),
         );
-        Ok(Tuning { ga, fitness })
+        Ok(Tuning { tuner, fitness })
     }
 
-    /// The initial state, with the default parameters as the first individual
-    /// (so a tuned controller never scores below the defaults on the training set).
-    pub fn initial_state(&self) -> GaState {
+    /// The initial state, starting from the default parameters: the GA's
+    /// first individual, CMA-ES's initial mean (evaluated in generation 0).
+    /// Either way a tuned controller never scores below the defaults on the
+    /// training set.
+    pub fn initial_state(&self) -> TunerState {
         let defaults =
             to_genome(self.fitness.base()).expect("the defaults lie inside the genes' bounds");
-        self.ga
-            .initial_state_with(&[defaults])
-            .expect("one valid seed genome")
+        match &self.tuner {
+            Tuner::Ga(ga) => TunerState::Ga(
+                ga.initial_state_with(&[defaults])
+                    .expect("one valid seed genome"),
+            ),
+            Tuner::Cmaes(cmaes) => TunerState::Cmaes(
+                cmaes
+                    .initial_state_at(&defaults)
+                    .expect("the defaults lie inside the bounds"),
+            ),
+        }
     }
 
     /// The navigator parameters of a genome.

@@ -75,7 +75,7 @@ fn direct_tuning() -> Value {
         .unwrap();
     let mut state = tuning.initial_state();
     let outcome = tuning
-        .ga
+        .tuner
         .run(&mut state, &tuning.fitness, &pool, &|| false, |_, _| {
             ControlFlow::Continue(())
         })
@@ -429,4 +429,69 @@ async fn a_coordinator_killed_while_it_holds_a_chunk_costs_a_lease_and_changes_n
         "the survivor reused the done chunks: {log}"
     );
     drop((survivor, api));
+}
+
+/// A CMA-ES job (λ = 8, three generations: 1 + 3 · 8 = 25 evaluations)
+/// fanned out over `serve --workers 0` and two `worker` processes on one
+/// SQLite file equals the same job in one process, and the direct
+/// `Tuner::run`: CMA-ES's plan/reduce split goes through the same chunks.
+#[tokio::test]
+async fn a_cmaes_job_over_two_worker_processes_equals_one_process_and_the_direct_run() {
+    let mut request = tuning_request();
+    request["algorithm"] = json!("cmaes");
+    let dir = tempfile::tempdir().unwrap();
+    let database = dir.path().join("shared.db");
+    let database = database.to_str().unwrap();
+    let client = reqwest::Client::new();
+    let (api, base) = api(database, &dir.path().join("api.log")).await;
+    let one = ["--chunk-genomes", "1", "--lease-ms", "3000"];
+    let (w1, m1) = worker(database, &one, &dir.path().join("w1.log")).await;
+    let (w2, m2) = worker(database, &one, &dir.path().join("w2.log")).await;
+    let id = post(&client, &format!("{base}/v1/tuning-jobs"), &request).await;
+    let fanned = tuning_outcome(&client, &base, &id).await;
+    let (c1, c2) = (chunks(&client, &m1).await, chunks(&client, &m2).await);
+    drop((w1, w2, api));
+    assert!(c1.completed > 0.0 && c2.completed > 0.0, "{c1:?} {c2:?}");
+    assert_eq!(c1.completed + c2.completed, 25.0);
+    assert_eq!(fanned["result"]["evaluations"], 25);
+    assert!(fanned["generations"][0]["sigma"].is_f64(), "{fanned}");
+
+    let app = spawn_app().await;
+    let single_base = app.url("");
+    let single_base = single_base.trim_end_matches('/');
+    let single = post(
+        &app.client,
+        &format!("{single_base}/v1/tuning-jobs"),
+        &request,
+    )
+    .await;
+    let single = tuning_outcome(&app.client, single_base, &single).await;
+    app.stop().await;
+    assert_eq!(fanned, single, "two worker processes = one process");
+
+    let mut config = request.clone();
+    config.as_object_mut().unwrap().remove("scenario_ids");
+    let config: culdesac::tuning::TuningConfig = serde_json::from_value(config).unwrap();
+    let scenarios = WORLDS
+        .iter()
+        .map(|name| culdesac::builtin::builtin(name).unwrap().build().unwrap())
+        .collect();
+    let tuning = culdesac::tuning::Tuning::new(scenarios, &config).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let mut state = tuning.initial_state();
+    let outcome = tuning
+        .tuner
+        .run(&mut state, &tuning.fitness, &pool, &|| false, |_, _| {
+            ControlFlow::Continue(())
+        })
+        .unwrap();
+    assert_eq!(fanned["result"]["best_genome"], json!(outcome.best_genome));
+    assert_eq!(
+        fanned["result"]["best_fitness"],
+        json!(outcome.best_fitness)
+    );
+    assert_eq!(fanned["result"]["sigma"], json!(state.sigma().unwrap()));
 }

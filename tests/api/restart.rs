@@ -164,12 +164,24 @@ async fn generation_events(server: &Server, id: &str) -> Vec<SseEvent> {
 
 #[tokio::test]
 async fn a_tuning_job_killed_with_sigkill_resumes_and_ends_with_the_uninterrupted_result() {
+    killed_and_resumed(long_enough_tuning()).await;
+}
+
+/// The same for CMA-ES: its checkpoint (mean, σ, C, paths, RNG position)
+/// resumes to the uninterrupted run's controller, events and σ.
+#[tokio::test]
+async fn a_cmaes_tuning_job_killed_with_sigkill_resumes_and_ends_with_the_uninterrupted_result() {
+    let mut request = long_enough_tuning();
+    request["algorithm"] = json!("cmaes");
+    killed_and_resumed(request).await;
+}
+
+async fn killed_and_resumed(request: Value) {
     let dir = tempfile::tempdir().unwrap();
     let (db, log) = (
         dir.path().join("culdesac.db"),
         dir.path().join("server.log"),
     );
-    let request = long_enough_tuning();
 
     // First life: no episode workers, so submitted episodes stay queued.
     let server = Server::start(&db, &log, &["--episode-workers", "0"]);
@@ -225,6 +237,10 @@ async fn a_tuning_job_killed_with_sigkill_resumes_and_ends_with_the_uninterrupte
         events[..events.len() - 1],
         reference_events[..reference_events.len() - 1]
     );
+    if request["algorithm"] == "cmaes" {
+        assert!(job["progress"]["sigma"].is_f64(), "{job}");
+        assert!(events[0].contains("\"sigma\""), "{}", events[0]);
+    }
 }
 
 #[tokio::test]

@@ -174,3 +174,150 @@ async fn an_unknown_tuning_job_is_a_404_problem_on_every_tuning_route() {
     assert_problem(app.get(&format!("/v1/tuning-jobs/{episode}")).await, 404).await;
     app.stop().await;
 }
+
+/// A CMA-ES job of three generations of λ = 4 on the U world.
+fn small_cmaes(seed: u64) -> Value {
+    let mut request = small_tuning(seed);
+    request["algorithm"] = json!("cmaes");
+    request["cmaes"] = json!({"initial_sigma": 0.2, "mu": 2});
+    request
+}
+
+/// The same CMA-ES run straight through `Tuner::run` (no job, no store).
+fn direct_cmaes(seed: u64) -> (Value, Vec<culdesac::ga::GenerationStats>) {
+    let mut request = small_cmaes(seed);
+    request.as_object_mut().unwrap().remove("scenario_ids");
+    let config: culdesac::tuning::TuningConfig = serde_json::from_value(request).unwrap();
+    let scenarios = vec![culdesac::builtin::builtin("u").unwrap().build().unwrap()];
+    let tuning = culdesac::tuning::Tuning::new(scenarios, &config).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let mut state = tuning.initial_state();
+    let outcome = tuning
+        .tuner
+        .run(&mut state, &tuning.fitness, &pool, &|| false, |_, _| {
+            std::ops::ControlFlow::Continue(())
+        })
+        .unwrap();
+    let result = json!({
+        "best_fitness": outcome.best_fitness,
+        "found_in_generation": outcome.found_in_generation,
+        "generations": outcome.generations,
+        "evaluations": outcome.evaluations,
+        "best_genome": outcome.best_genome,
+        "algorithm": "cmaes",
+        "sigma": state.sigma().unwrap(),
+    });
+    (result, state.history().to_vec())
+}
+
+#[tokio::test]
+async fn a_cmaes_job_reports_sigma_each_generation_and_ends_with_the_direct_runs_result() {
+    let app = spawn_app().await;
+    let id = submit(&app, &small_cmaes(5)).await;
+    let job = app.wait_finished(&format!("/v1/tuning-jobs/{id}")).await;
+    assert_eq!(job["status"], "completed", "{job}");
+    assert_eq!(job["config"]["algorithm"], "cmaes");
+    assert_eq!(
+        job["config"]["cmaes"],
+        json!({"initial_sigma": 0.2, "mu": 2})
+    );
+    let (direct, history) = direct_cmaes(5);
+    assert_eq!(job["result"], direct);
+    let last = history.last().unwrap();
+    assert_eq!(job["progress"]["sigma"], json!(last.sigma.unwrap()));
+
+    let generations: Vec<Value> = events(&app, &id)
+        .await
+        .iter()
+        .filter(|e| e.event == "generation")
+        .map(|e| serde_json::from_str(&e.data).unwrap())
+        .collect();
+    assert_eq!(generations.len(), 3);
+    for (event, stats) in generations.iter().zip(&history) {
+        assert_eq!(event["sigma"], json!(stats.sigma.unwrap()), "{event}");
+        assert_eq!(event["best_fitness"], json!(stats.best_fitness));
+        assert_eq!(event["evaluations"], json!(stats.evaluations));
+    }
+    // The mean first, then λ = 4 a generation; the first σ is σ₀.
+    assert_eq!(generations[0]["sigma"], json!(0.2));
+    let counts: Vec<u64> = generations
+        .iter()
+        .map(|e| e["evaluations"].as_u64().unwrap())
+        .collect();
+    assert_eq!(counts, [5, 9, 13]);
+
+    // A GA job's progress and events carry no sigma.
+    let ga = submit(&app, &small_tuning(5)).await;
+    let ga_job = app.wait_finished(&format!("/v1/tuning-jobs/{ga}")).await;
+    assert!(ga_job["progress"].get("sigma").is_none(), "{ga_job}");
+    assert!(ga_job["config"].get("algorithm").is_none(), "{ga_job}");
+    assert!(ga_job["result"].get("sigma").is_none(), "{ga_job}");
+    for event in events(&app, &ga).await {
+        assert!(!event.data.contains("sigma"), "{}", event.data);
+    }
+    app.stop().await;
+}
+
+#[tokio::test]
+async fn bad_algorithm_settings_are_422_problems_pointing_at_the_field() {
+    let app = spawn_app().await;
+    let with = |edit: Value| {
+        let mut request = small_tuning(1);
+        for (key, value) in edit.as_object().unwrap() {
+            request[key] = value.clone();
+        }
+        request
+    };
+    let cases = [
+        (with(json!({"algorithm": "annealing"})), "/algorithm"),
+        (
+            with(json!({"algorithm": "cmaes", "cmaes": {"initial_sigma": 0}})),
+            "/cmaes/initial_sigma",
+        ),
+        (
+            with(json!({"algorithm": "cmaes", "cmaes": {"initial_sigma": 1.5}})),
+            "/cmaes/initial_sigma",
+        ),
+        (
+            with(json!({"algorithm": "cmaes", "cmaes": {"mu": 3}})),
+            "/cmaes/mu",
+        ),
+        (
+            with(json!({"algorithm": "cmaes", "cmaes": {"sigma": 0.3}})),
+            "/cmaes/sigma",
+        ),
+        (
+            with(json!({"algorithm": "cmaes", "population": 3})),
+            "/population",
+        ),
+        (
+            with(json!({"algorithm": "cmaes", "tournament_size": 2})),
+            "/tournament_size",
+        ),
+        (
+            with(json!({"algorithm": "cmaes", "blx_alpha": 0.3})),
+            "/blx_alpha",
+        ),
+        (with(json!({"cmaes": {"mu": 1}})), "/cmaes"),
+        (
+            with(json!({"algorithm": "ga", "cmaes": {"initial_sigma": 0.1}})),
+            "/cmaes",
+        ),
+    ];
+    for (request, pointer) in cases {
+        let r = app.post_json("/v1/tuning-jobs", &request).await;
+        let body = assert_problem(r, 422).await;
+        assert_eq!(body["errors"][0]["pointer"], pointer, "{request}: {body}");
+    }
+    // Without a population, CMA-ES takes Hansen's λ = 4 + ⌊3 ln 16⌋ = 12.
+    let mut request = with(json!({"algorithm": "cmaes", "generations": 1}));
+    request.as_object_mut().unwrap().remove("population");
+    let r = app.post_json("/v1/tuning-jobs", &request).await;
+    assert_eq!(r.status(), 202);
+    let job: Value = r.json().await.unwrap();
+    assert_eq!(job["config"]["population"], 12);
+    app.stop().await;
+}
