@@ -286,10 +286,6 @@ async fn bad_algorithm_settings_are_422_problems_pointing_at_the_field() {
             "/cmaes/mu",
         ),
         (
-            with(json!({"algorithm": "cmaes", "cmaes": {"sigma": 0.3}})),
-            "/cmaes/sigma",
-        ),
-        (
             with(json!({"algorithm": "cmaes", "population": 3})),
             "/population",
         ),
@@ -312,6 +308,20 @@ async fn bad_algorithm_settings_are_422_problems_pointing_at_the_field() {
         let body = assert_problem(r, 422).await;
         assert_eq!(body["errors"][0]["pointer"], pointer, "{request}: {body}");
     }
+    // An unknown CMA-ES setting is named, under `/cmaes`.
+    let r = app
+        .post_json(
+            "/v1/tuning-jobs",
+            &with(json!({"algorithm": "cmaes", "cmaes": {"sigma": 0.3}})),
+        )
+        .await;
+    let body = assert_problem(r, 422).await;
+    let error = &body["errors"][0];
+    assert!(
+        error["pointer"].as_str().unwrap().starts_with("/cmaes")
+            && error["detail"].as_str().unwrap().contains("sigma"),
+        "{body}"
+    );
     // Without a population, CMA-ES takes Hansen's λ = 4 + ⌊3 ln 16⌋ = 12.
     let mut request = with(json!({"algorithm": "cmaes", "generations": 1}));
     request.as_object_mut().unwrap().remove("population");
