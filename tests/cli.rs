@@ -214,15 +214,19 @@ fn tune_resumed_from_a_saved_state_ends_where_an_uninterrupted_run_does() {
 fn a_cmaes_tune_resumed_from_its_saved_state_ends_where_an_uninterrupted_run_does() {
     let dir = tempfile::tempdir().unwrap();
     let cmaes = ["--algorithm", "cmaes", "--initial-sigma", "0.2"];
-    let with = |more: &[&str]| [&cmaes[..], more].concat();
-    let full = tune(dir.path(), "full.json", "4", &with(&["--threads", "2"]));
+    let full = tune(
+        dir.path(),
+        "full.json",
+        "4",
+        &[&cmaes[..], &["--threads", "2"]].concat(),
+    );
     let state = dir.path().join("partial.state.json");
     let state_arg = state.to_str().unwrap();
     tune(
         dir.path(),
         "partial.json",
         "2",
-        &with(&["--state", state_arg, "--threads", "1"]),
+        &[&cmaes[..], &["--state", state_arg, "--threads", "1"]].concat(),
     );
     let saved: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&state).unwrap()).unwrap();
@@ -232,7 +236,7 @@ fn a_cmaes_tune_resumed_from_its_saved_state_ends_where_an_uninterrupted_run_doe
         dir.path(),
         "resumed.json",
         "4",
-        &with(&["--resume", state_arg, "--threads", "1"]),
+        &[&cmaes[..], &["--resume", state_arg, "--threads", "1"]].concat(),
     );
     assert_eq!(resumed["params"], full["params"]);
     assert_eq!(resumed["tuning"], full["tuning"]);
@@ -249,7 +253,10 @@ fn a_cmaes_tune_resumed_from_its_saved_state_ends_where_an_uninterrupted_run_doe
     let result = culdesac(&args);
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert_eq!(result.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("algorithm: saved cmaes, given ga"), "{stderr}");
+    assert!(
+        stderr.contains("algorithm: saved cmaes, given ga"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -237,7 +237,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let population = args
         .population
         .unwrap_or_else(|| args.algorithm.default_population());
-    let cmaes = (args.initial_sigma.is_some() || args.mu.is_some()).then(|| CmaesSettings {
+    let cmaes = (args.initial_sigma.is_some() || args.mu.is_some()).then_some(CmaesSettings {
         initial_sigma: args.initial_sigma,
         mu: args.mu,
     });
