@@ -4,10 +4,12 @@
 //! update the checksums and say so in CHANGELOG.md.
 
 use culdesac::builtin;
+use culdesac::jobs::CHUNK_SAMPLES;
 use culdesac::nav::ControllerConfig;
 use culdesac::robot::RobotSpec;
 use culdesac::scenario::ScenarioSpec;
 use culdesac::sim::{Sample, run_episode};
+use culdesac::store::codec;
 
 /// FNV-1a, 64 bits: tiny, stable, good enough to notice any changed byte.
 fn fnv1a(bytes: &[u8]) -> u64 {
@@ -16,11 +18,16 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
-fn ndjson(spec: &ScenarioSpec, seed: u64) -> Vec<u8> {
+fn samples(spec: &ScenarioSpec, seed: u64) -> Vec<Sample> {
     let scenario = spec.build().expect("valid");
     let mut controller = ControllerConfig::default().instantiate();
     let mut samples: Vec<Sample> = Vec::new();
     run_episode(&scenario, controller.as_mut(), seed, 30_000, &mut samples);
+    samples
+}
+
+fn ndjson(spec: &ScenarioSpec, seed: u64) -> Vec<u8> {
+    let samples = samples(spec, seed);
     let mut out = Vec::new();
     for s in &samples {
         serde_json::to_writer(&mut out, s).expect("serialise");
@@ -54,21 +61,26 @@ fn the_noise_seed_changes_the_trajectory() {
     assert_ne!(ndjson(&spec, 1), ndjson(&spec, 2));
 }
 
-#[test]
-fn golden_trajectories_are_unchanged() {
-    // (world, seed, robot overrides, samples, FNV-1a of the NDJSON)
+/// (world, seed, robot overrides, expected (samples, FNV-1a of the NDJSON))
+type GoldenCase = (&'static str, u64, Option<RobotSpec>, (usize, u64));
+
+fn golden_cases() -> [GoldenCase; 3] {
     let single_ray_round_robin = RobotSpec {
         beam_rays: Some(1),
         round_robin: Some(true),
         ..RobotSpec::default()
     };
-    let cases = [
+    [
         ("snail", 7, None, GOLDEN[0]),
         ("dead-end", 3, None, GOLDEN[1]),
         ("recursive-u", 1, Some(single_ray_round_robin), GOLDEN[2]),
-    ];
+    ]
+}
+
+#[test]
+fn golden_trajectories_are_unchanged() {
     let mut report = Vec::new();
-    for (world, seed, robot, expected) in cases {
+    for (world, seed, robot, expected) in golden_cases() {
         let mut spec = builtin::builtin(world).expect("built-in");
         spec.robot = robot;
         let bytes = ndjson(&spec, seed);
@@ -89,3 +101,30 @@ const GOLDEN: [(usize, u64); 3] = [
     (5301, 749_895_065_131_314_781),
     (3379, 10_400_761_581_823_097_898),
 ];
+
+/// What the service stores (issue 17's compact chunks of 256 samples, the
+/// worker's chunking) reads back as exactly the golden text.
+#[test]
+fn golden_trajectories_survive_storage_byte_for_byte() {
+    for (world, seed, robot, (lines, hash)) in golden_cases() {
+        let mut spec = builtin::builtin(world).expect("built-in");
+        spec.robot = robot;
+        let samples = samples(&spec, seed);
+        let mut served = Vec::new();
+        let mut stored = 0;
+        for chunk in samples.chunks(CHUNK_SAMPLES) {
+            let bytes = codec::encode(chunk);
+            assert_eq!(codec::format_of(&bytes).unwrap(), codec::FORMAT_COLUMNS);
+            stored += bytes.len();
+            served.extend_from_slice(&codec::to_ndjson(&bytes).expect("decodes"));
+        }
+        assert_eq!(samples.len(), lines, "{world}");
+        assert_eq!(fnv1a(&served), hash, "{world}: the served text changed");
+        assert!(served == ndjson(&spec, seed), "{world}");
+        assert!(
+            stored * 8 < served.len(),
+            "{world}: {stored} bytes stored for {} of text",
+            served.len()
+        );
+    }
+}

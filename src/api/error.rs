@@ -343,6 +343,20 @@ impl ApiError {
         e
     }
 
+    /// 500: a stored trajectory chunk this version cannot read (a format it
+    /// does not know, a damaged frame; `store::codec`). Names the chunk; the
+    /// cause is logged, not sent.
+    pub fn unreadable_chunk(episode_id: &str, seq: i64, cause: impl std::fmt::Display) -> Self {
+        tracing::error!(job_id = %episode_id, seq, error = %cause, "a stored trajectory chunk cannot be read");
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "unreadable-trajectory",
+            format!(
+                "chunk {seq} of the stored trajectory of episode {episode_id} cannot be read; the cause is in the server's log"
+            ),
+        )
+    }
+
     /// 500: something that is not the client's fault. The cause is logged,
     /// not sent.
     pub fn internal(cause: impl std::fmt::Display) -> Self {

@@ -1,20 +1,22 @@
 //! An episode's trajectory in three formats, chosen by `Accept`, and its
 //! picture.
 //!
-//! The store holds the trajectory as NDJSON chunks of
-//! [`CHUNK_SAMPLES`](crate::jobs::CHUNK_SAMPLES) samples, so the NDJSON
-//! answer is the chunks as they are, the JSON answer wraps them in an array,
-//! and the SSE answer sends one `sample` event per line — each streamed from
-//! the store chunk by chunk, never built whole in memory. SSE follows a
+//! The store holds the trajectory as chunks of
+//! [`CHUNK_SAMPLES`](crate::jobs::CHUNK_SAMPLES) samples, each of which
+//! decodes to its NDJSON text ([`codec::to_ndjson`]: compact columns since
+//! issue 17, the text itself before), so the NDJSON answer is the chunks'
+//! text, the JSON answer wraps its lines in an array, and the SSE answer
+//! sends one `sample` event per line — each streamed from the store chunk
+//! by chunk (decoded one at a time), never built whole in memory. SSE follows a
 //! running episode live (woken by the hub) and ends with an `end` event;
 //! `Last-Event-ID` (the index of the last sample seen) resumes it. A live
 //! stream cut by a server shutdown ends with a `shutdown` event instead.
 //!
 //! `?fields=` keeps some of each sample's fields (in the sample's own order)
 //! and `?every=N` every N-th sample plus the last one; both work on the
-//! stored lines one at a time, so the answer is still streamed. Sample
+//! text's lines one at a time, so the answer is still streamed. Sample
 //! indices (SSE `id`) stay the original ones. Without them the bodies are
-//! the stored bytes, as before. A completed episode's answers are immutable
+//! the chunks' text, byte for byte what was served before issue 17. A completed episode's answers are immutable
 //! and carry a strong ETag (see [`super::cache`]).
 
 use std::convert::Infallible;
@@ -42,7 +44,7 @@ use super::episodes::{find_job, from_job};
 use super::error::{ApiError, Problem};
 use crate::jobs::{CHUNK_SAMPLES, EpisodePayload, Hub};
 use crate::sim::{MAX_STEPS, Sample};
-use crate::store::Chunk;
+use crate::store::{Chunk, codec};
 
 /// Chunks read per query while streaming a trajectory or drawing its plot:
 /// 16 × 256 samples, about 1.2 MB of stored lines. Reading the store's
@@ -314,6 +316,7 @@ impl Format {
         (status = 400, description = "Bad fields or every", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
         (status = 406, description = "No supported format in Accept", body = Problem, content_type = "application/problem+json"),
+        (status = 500, description = "A stored chunk among the first 16 to send cannot be read (`urn:culdesac:problem:unreadable-trajectory`; a later one ends the streamed body early)", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn get_trajectory(
@@ -364,15 +367,18 @@ async fn get_trajectory(
     let mut response = match format {
         Format::EventStream => {
             let start = after.map_or(0, |n| n + 1);
+            let from_seq = i64::try_from(start / CHUNK_SAMPLES as u64).unwrap_or(i64::MAX);
+            let first = first_batch(&state, &id, from_seq).await?;
             let (tx, rx) = mpsc::channel(64);
-            tokio::spawn(stream_events(state, id, start, view, tx));
+            tokio::spawn(stream_events(state, id, start, view, first, tx));
             Sse::new(ReceiverStream::new(rx))
                 .keep_alive(KeepAlive::default())
                 .into_response()
         }
         Format::Ndjson | Format::Json => {
+            let first = first_batch(&state, &id, 0).await?;
             let (tx, rx) = mpsc::channel::<Result<Bytes, Infallible>>(8);
-            tokio::spawn(stream_body(state, id, format, status, view, tx));
+            tokio::spawn(stream_body(state, id, format, status, view, first, tx));
             let content_type = if format == Format::Ndjson {
                 NDJSON
             } else {
@@ -396,6 +402,64 @@ async fn chunks_from(state: &AppState, id: &str, from_seq: i64) -> Result<Vec<Ch
         .trajectory_chunks(id, from_seq, CHUNKS_PER_READ)
         .await
         .map_err(|e| tracing::error!(job_id = %id, error = %e, "reading chunks failed"))
+}
+
+/// A stored chunk decoded to its NDJSON text.
+struct Text {
+    seq: i64,
+    sample_count: u32,
+    text: Vec<u8>,
+}
+
+/// A stored chunk's NDJSON text (an old text chunk as it is), or the 500
+/// problem (logged) naming the chunk this version cannot read.
+fn text_of(id: &str, chunk: Chunk) -> Result<Text, ApiError> {
+    let decoded = match codec::to_ndjson(&chunk.bytes) {
+        Ok(std::borrow::Cow::Owned(text)) => Some(text),
+        Ok(std::borrow::Cow::Borrowed(_)) => None,
+        Err(e) => return Err(ApiError::unreadable_chunk(id, chunk.seq, e)),
+    };
+    Ok(Text {
+        seq: chunk.seq,
+        sample_count: chunk.sample_count,
+        text: decoded.unwrap_or(chunk.bytes),
+    })
+}
+
+/// A chunk read: decoded already (the first batch) or as stored (decoded
+/// when its turn comes, so a batch's text is never held whole).
+enum Read {
+    Decoded(Text),
+    Stored(Chunk),
+}
+
+impl Read {
+    fn text(self, id: &str) -> Result<Text, ApiError> {
+        match self {
+            Read::Decoded(text) => Ok(text),
+            Read::Stored(chunk) => text_of(id, chunk),
+        }
+    }
+
+    /// The chunk's position and sample count.
+    fn extent(&self) -> (i64, u32) {
+        match self {
+            Read::Decoded(t) => (t.seq, t.sample_count),
+            Read::Stored(c) => (c.seq, c.sample_count),
+        }
+    }
+}
+
+/// The first batch of chunks from `from_seq` on, decoded before the answer's
+/// head is sent: a trajectory whose first chunks cannot be read answers 500
+/// rather than a 200 cut short. (A chunk of a later batch that cannot be read
+/// cuts the streamed body, logged: its head is gone by then.)
+async fn first_batch(state: &AppState, id: &str, from_seq: i64) -> Result<Vec<Text>, ApiError> {
+    let chunks = state
+        .store
+        .trajectory_chunks(id, from_seq, CHUNKS_PER_READ)
+        .await?;
+    chunks.into_iter().map(|c| text_of(id, c)).collect()
 }
 
 fn lines(bytes: &[u8]) -> impl Iterator<Item = &[u8]> {
@@ -429,6 +493,7 @@ async fn stream_body(
     format: Format,
     status: super::Status,
     view: View,
+    first_batch: Vec<Text>,
     tx: mpsc::Sender<Result<Bytes, Infallible>>,
 ) {
     let send = |bytes: Vec<u8>| {
@@ -451,19 +516,29 @@ async fn stream_body(
     let mut index = 0u64;
     // The latest sample read and not sent: sent at the end, being the last.
     let mut pending: Option<Vec<u8>> = None;
+    let mut first_batch = Some(first_batch);
     loop {
-        let Ok(chunks) = chunks_from(&state, &id, seq).await else {
-            return; // the client sees a truncated body rather than a lie
+        let chunks = match first_batch.take() {
+            Some(batch) => batch.into_iter().map(Read::Decoded).collect::<Vec<_>>(),
+            None => match chunks_from(&state, &id, seq).await {
+                Ok(chunks) => chunks.into_iter().map(Read::Stored).collect(),
+                Err(()) => return, // the client sees a truncated body rather than a lie
+            },
         };
         let done = chunks.len() < CHUNKS_PER_READ as usize;
         for chunk in chunks {
-            seq = chunk.seq + 1;
+            // Decoded one at a time; one that cannot be read (logged) cuts
+            // the body: the client sees it truncated rather than a lie.
+            let Ok(Text { seq: at, text, .. }) = chunk.text(&id) else {
+                return;
+            };
+            seq = at + 1;
             let bytes = if format == Format::Ndjson && view == View::ALL {
-                chunk.bytes
+                text
             } else {
-                let mut out = Vec::with_capacity(chunk.bytes.len() + 1);
+                let mut out = Vec::with_capacity(text.len() + 1);
                 let mut tail = None;
-                for line in lines(&chunk.bytes) {
+                for line in lines(&text) {
                     if view.keeps(index) {
                         if let Err(e) = emit(format, view, line, &mut first, &mut out) {
                             return failed(e);
@@ -518,6 +593,7 @@ async fn stream_events(
     id: String,
     start: u64,
     view: View,
+    first_batch: Vec<Text>,
     tx: mpsc::Sender<Result<Event, Infallible>>,
 ) {
     let mut changes = state.hub.subscribe();
@@ -526,6 +602,7 @@ async fn stream_events(
     // The latest sample read and not sent (thinned out by `every`): sent
     // before `end`, being the last one.
     let mut pending: Option<(u64, Vec<u8>)> = None;
+    let mut first_batch = Some(first_batch);
     loop {
         // Read the status before the chunks: a job seen finished has all of
         // its chunks stored already.
@@ -535,15 +612,32 @@ async fn stream_events(
         };
         let mut exhausted = false;
         while !exhausted {
-            let from_seq = i64::try_from(next_sample / CHUNK_SAMPLES as u64).unwrap_or(i64::MAX);
-            let Ok(chunks) = chunks_from(&state, &id, from_seq).await else {
-                return;
+            let chunks: Vec<Read> = match first_batch.take() {
+                // Read by the handler before the status above, so never
+                // taken for the last batch: the next read is.
+                Some(batch) => batch.into_iter().map(Read::Decoded).collect(),
+                None => {
+                    let from_seq =
+                        i64::try_from(next_sample / CHUNK_SAMPLES as u64).unwrap_or(i64::MAX);
+                    let Ok(chunks) = chunks_from(&state, &id, from_seq).await else {
+                        return;
+                    };
+                    exhausted = chunks.len() < CHUNKS_PER_READ as usize;
+                    chunks.into_iter().map(Read::Stored).collect()
+                }
             };
-            exhausted = chunks.len() < CHUNKS_PER_READ as usize;
             for chunk in chunks {
-                let base = u64::try_from(chunk.seq).unwrap_or(0) * CHUNK_SAMPLES as u64;
+                let (seq, sample_count) = chunk.extent();
+                let base = u64::try_from(seq).unwrap_or(0) * CHUNK_SAMPLES as u64;
+                if base + u64::from(sample_count) <= next_sample {
+                    continue; // sent already (a live stream's last chunk): not decoded again
+                }
+                // One that cannot be read (logged) ends the stream.
+                let Ok(Text { text, .. }) = chunk.text(&id) else {
+                    return;
+                };
                 let mut tail = None;
-                for (i, line) in lines(&chunk.bytes).enumerate() {
+                for (i, line) in lines(&text).enumerate() {
                     let index = base + i as u64;
                     if index < next_sample {
                         continue;
@@ -621,6 +715,7 @@ async fn stream_events(
             ("Vary" = String, description = "`Accept-Encoding`"),
         )),
         (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
+        (status = 500, description = "A stored chunk of the trajectory cannot be read (`urn:culdesac:problem:unreadable-trajectory`)", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn get_plot(
@@ -662,10 +757,10 @@ async fn get_plot(
         let done = chunks.len() < CHUNKS_PER_READ as usize;
         for chunk in chunks {
             seq = chunk.seq + 1;
-            for line in lines(&chunk.bytes) {
-                let sample: Sample = serde_json::from_slice(line).map_err(ApiError::internal)?;
-                samples.push(sample);
-            }
+            samples.extend(
+                codec::to_samples(&chunk.bytes)
+                    .map_err(|e| ApiError::unreadable_chunk(&id, chunk.seq, e))?,
+            );
         }
         if done {
             break;

@@ -32,7 +32,7 @@ use super::{Worker, finish_stopped};
 use crate::nav::ControllerSpec;
 use crate::scenario::ScenarioSpec;
 use crate::sim::{EpisodeReport, ObserveFn, Sample, run_episode};
-use crate::store::ClaimedJob;
+use crate::store::{ClaimedJob, codec};
 
 /// Samples per stored trajectory chunk. Every chunk but an attempt's last
 /// holds exactly this many, so sample `n` is in chunk `n / CHUNK_SAMPLES`.
@@ -139,7 +139,8 @@ pub struct EpisodeResult {
     pub samples: u64,
 }
 
-/// One NDJSON chunk on its way from the simulation to the store.
+/// One encoded chunk ([`codec::encode`]) on its way from the simulation to
+/// the store.
 struct ChunkBytes {
     bytes: Vec<u8>,
     samples: u32,
@@ -170,22 +171,21 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let mut decimator = Decimator::new(payload.stored_every);
     let simulation = tokio::task::spawn_blocking(move || -> (EpisodeReport, u64) {
         let mut controller = controller.instantiate();
-        let mut buffer = Vec::with_capacity(CHUNK_SAMPLES * 400);
-        let mut in_buffer = 0u32;
+        // Encoded here, on the simulation's blocking thread.
+        let chunk_of = |buffer: &mut Vec<Sample>| ChunkBytes {
+            bytes: codec::encode(buffer),
+            samples: std::mem::take(buffer).len() as u32,
+        };
+        let mut buffer: Vec<Sample> = Vec::with_capacity(CHUNK_SAMPLES);
         let mut total = 0u64;
         let mut observer = ObserveFn(|sample: &Sample| {
             if decimator.keep(sample) {
-                // Serialising a Sample (numbers and enums) cannot fail.
-                let _ = serde_json::to_writer(&mut buffer, sample);
-                buffer.push(b'\n');
-                in_buffer += 1;
+                buffer.push(sample.clone());
                 total += 1;
             }
-            if in_buffer as usize == CHUNK_SAMPLES {
-                let chunk = ChunkBytes {
-                    bytes: std::mem::take(&mut buffer),
-                    samples: std::mem::take(&mut in_buffer),
-                };
+            if buffer.len() == CHUNK_SAMPLES {
+                let chunk = chunk_of(&mut buffer);
+                buffer.reserve(CHUNK_SAMPLES);
                 if tx.blocking_send(chunk).is_err() {
                     return ControlFlow::Break(());
                 }
@@ -207,16 +207,11 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         // fewer than CHUNK_SAMPLES here (a full one was sent), so the last
         // chunk stays within CHUNK_SAMPLES.
         if let Some(last) = decimator.take_unkept_last() {
-            let _ = serde_json::to_writer(&mut buffer, &last);
-            buffer.push(b'\n');
-            in_buffer += 1;
+            buffer.push(last);
             total += 1;
         }
-        if in_buffer > 0 {
-            let _ = tx.blocking_send(ChunkBytes {
-                bytes: buffer,
-                samples: in_buffer,
-            });
+        if !buffer.is_empty() {
+            let _ = tx.blocking_send(chunk_of(&mut buffer));
         }
         (report, total)
     });

@@ -22,6 +22,7 @@ mod record;
 mod sensing;
 
 pub use detect::{CycleDetector, StallDetector};
+pub(crate) use record::round6;
 pub use record::{Metrics, Outcome, Sample};
 pub use sensing::{Senses, standard_normal};
 

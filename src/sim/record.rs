@@ -12,7 +12,8 @@ use crate::robot::SONAR_COUNT;
 use serde::{Deserialize, Serialize, Serializer};
 use utoipa::ToSchema;
 
-fn round6(x: f64) -> f64 {
+/// The wire's rounding of a float (to 1e-6); `store::codec` reprints it.
+pub(crate) fn round6(x: f64) -> f64 {
     (x * 1e6).round() / 1e6
 }
 

@@ -158,6 +158,7 @@ macro_rules! lock_inserts {
 
 mod admission;
 pub(crate) mod clock;
+pub mod codec;
 pub(crate) mod controllers;
 mod deletion;
 mod error;

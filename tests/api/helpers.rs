@@ -85,6 +85,11 @@ impl TestApp {
         self._dir.path().join("culdesac.db")
     }
 
+    /// The service's PostgreSQL database, if it runs on one.
+    pub fn postgres_url(&self) -> Option<&str> {
+        self._pg.as_ref().map(|pg| pg.url.as_str())
+    }
+
     /// The running service (for what HTTP does not reach, e.g. a retention
     /// pass now).
     pub fn service(&self) -> &Service {
