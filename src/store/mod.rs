@@ -162,6 +162,7 @@ macro_rules! lock_inserts {
 mod admission;
 mod chunks;
 pub(crate) mod clock;
+pub mod codec;
 pub(crate) mod controllers;
 mod deletion;
 mod error;
