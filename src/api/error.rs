@@ -506,6 +506,16 @@ impl From<StoreError> for ApiError {
             StoreError::InvalidCursor => {
                 ApiError::bad_parameter("cursor", "not a cursor this server handed out")
             }
+            busy if busy.is_busy() => {
+                tracing::warn!(error = %busy, "database busy: answered 503");
+                let mut e = Self::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "database-busy",
+                    "the database stayed locked by other writers past its timeout; nothing was written, retry",
+                );
+                e.retry_after_secs = Some(1);
+                e
+            }
             other => ApiError::internal(other),
         }
     }

@@ -35,6 +35,23 @@ pub enum StoreError {
 }
 
 impl StoreError {
+    /// Whether the database gave up waiting for a lock: SQLite's
+    /// `SQLITE_BUSY` (and its extended codes) after the busy timeout, or
+    /// `SQLITE_LOCKED`; PostgreSQL's `lock_not_available` (55P03) after its
+    /// `lock_timeout`. Nothing was written, and the same call can succeed a
+    /// moment later, so callers answer 503 with `Retry-After`, not 500.
+    pub fn is_busy(&self) -> bool {
+        let StoreError::Database(sqlx::Error::Database(e)) = self else {
+            return false;
+        };
+        let Some(code) = e.code() else { return false };
+        match code.parse::<u32>() {
+            // SQLite's primary result code is the low byte of an extended one.
+            Ok(n) => matches!(n & 0xff, 5 | 6),
+            Err(_) => code == "55P03",
+        }
+    }
+
     pub(crate) fn not_found(entity: &'static str, id: &str) -> Self {
         StoreError::NotFound {
             entity,

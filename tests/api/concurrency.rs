@@ -112,3 +112,41 @@ async fn postgres_a_full_episode_queue_answers_503_with_retry_after_and_only_whe
         a_full_episode_queue_answers_503_with_retry_after_and_only_when_full(app).await;
     }
 }
+
+/// Another process holding SQLite's write lock past the busy timeout makes
+/// a write answer 503 with `Retry-After` (a moment later it can succeed),
+/// not 500, and the refused request leaves nothing behind.
+#[tokio::test]
+async fn a_write_lock_held_elsewhere_past_the_timeout_answers_503_and_writes_nothing() {
+    use sqlx::Connection;
+    let app = spawn_app().await;
+    let before = app.get_json("/v1/episodes?limit=100").await["items"]
+        .as_array()
+        .unwrap()
+        .len();
+    let url = format!("sqlite://{}", app.database().display());
+    let mut other = sqlx::SqliteConnection::connect(&url).await.unwrap();
+    sqlx::query("BEGIN IMMEDIATE")
+        .execute(&mut other)
+        .await
+        .unwrap();
+
+    let response = app
+        .post_json(
+            "/v1/episodes",
+            &json!({"scenario_id": "corner", "seed": 1, "max_steps": 100}),
+        )
+        .await;
+    assert_eq!(response.headers()["retry-after"], "1");
+    let problem = assert_problem(response, 503).await;
+    assert_eq!(problem["type"], "urn:culdesac:problem:database-busy");
+
+    sqlx::query("ROLLBACK").execute(&mut other).await.unwrap();
+    other.close().await.unwrap();
+    let listed = app.get_json("/v1/episodes?limit=100").await;
+    assert_eq!(listed["items"].as_array().unwrap().len(), before);
+    // The same request, retried, is admitted.
+    app.submit_episode(json!({"scenario_id": "corner", "seed": 1, "max_steps": 100}))
+        .await;
+    app.stop().await;
+}
