@@ -72,7 +72,7 @@
 //!
 //! # Adding an optional sample field
 //!
-//! [`floats`] destructures [`Sample`] and [`sample`] builds one field by
+//! `floats` destructures [`Sample`] and `sample` builds one field by
 //! field, so a new field does not compile until this module says what it
 //! does with it. Either it is left out of the columns (`field: _` there,
 //! `None` here): the whole-chunk check above then stores every chunk in
