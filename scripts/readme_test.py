@@ -59,7 +59,17 @@ EXPECTED = [
         [],
         ["snail.svg"],
     ),
-    ('"type": "segment"', [r'"status":"queued"'], [], []),
+    ('{"type": "segment", "from": [-1, 1]', [r'"status":"queued"'], [], []),
+    (
+        '"planner": {"kind": "global", "lookahead": 0.6}',
+        [
+            r'"status":"completed"[^\n]*"replans":[1-9]',
+            r'"waypoint":\[',
+            r'"planner":"(following|aligning)"',
+        ],
+        [],
+        ["planned.svg"],
+    ),
     (
         "/v1/tuning-jobs -H",
         [
