@@ -147,7 +147,35 @@ impl Validator {
 pub fn from_json_value<T: serde::de::DeserializeOwned>(
     value: serde_json::Value,
 ) -> Result<T, ValidationErrors> {
+    if let Some(pointer) = numeric_kind(&value, String::new()) {
+        return Err(ValidationErrors::one(
+            pointer,
+            "a kind is a name (a string), not a number",
+        ));
+    }
     serde_path_to_error::deserialize(Strict(value)).map_err(path_error)
+}
+
+/// The pointer of the first `kind` whose value is not a string. serde's
+/// tagged enums (planners, controllers) would take a number there as the
+/// index of a variant (`"kind": 0` as the first one), which no schema allows.
+fn numeric_kind(value: &serde_json::Value, at: String) -> Option<String> {
+    use serde_json::Value;
+    match value {
+        Value::Object(map) => map.iter().find_map(|(key, v)| {
+            let here = format!("{at}/{}", key.replace('~', "~0").replace('/', "~1"));
+            if key == "kind" && !v.is_string() && !v.is_null() {
+                Some(here)
+            } else {
+                numeric_kind(v, here)
+            }
+        }),
+        Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| numeric_kind(v, format!("{at}/{i}"))),
+        _ => None,
+    }
 }
 
 /// Like [`from_json_value`], from JSON text (malformed JSON points at `""`).

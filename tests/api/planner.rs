@@ -132,6 +132,15 @@ async fn bad_planners_and_known_worlds_are_422_problems_with_pointers() {
             json!({"scenario_id": "u", "planner": {"kind": "astar"}}),
             "/planner",
         ),
+        // serde would read a number as a variant's index (schemathesis found it).
+        (
+            json!({"scenario_id": "u", "planner": {"kind": 0}}),
+            "/planner/kind",
+        ),
+        (
+            json!({"scenario_id": "u", "controller": {"kind": 1}}),
+            "/controller/kind",
+        ),
         (
             json!({"scenario": {
                 "world": {"obstacles": []},
