@@ -15,10 +15,12 @@
 //! `?fields=` keeps some of each sample's fields (in the sample's own order)
 //! and `?every=N` every N-th sample plus the last one; both work on the
 //! text's lines one at a time, so the answer is still streamed. Sample
-//! indices (SSE `id`) stay the original ones. Without them the bodies are
+//! indices (SSE `id`) stay the original ones; a global planner's `plan` on
+//! a thinned-out sample rides on the next one sent ([`Thinning`]). Without them the bodies are
 //! the chunks' text, byte for byte what was served before issue 17. A completed episode's answers are immutable
 //! and carry a strong ETag (see [`super::cache`]).
 
+use std::borrow::Cow;
 use std::convert::Infallible;
 
 use axum::body::{Body, Bytes};
@@ -230,6 +232,74 @@ impl View {
     }
 }
 
+/// `?every=N` over a trajectory's lines, in order: which lines are sent,
+/// and the plans of those that are not.
+///
+/// A plan (`Sample::plan`, set only on the cycle a global planner planned)
+/// made on a thinned-out cycle rides on the next line sent — the latest
+/// one when several were thinned out — as the stored decimation
+/// (`jobs::episode`'s `Decimator`) does, so a thinned trajectory still
+/// shows every path the robot followed. `plan` is `Sample`'s last field, so
+/// adding it to a line that has none is appending it (the line then reads
+/// as the sample with that plan would serialize).
+struct Thinning {
+    view: View,
+    unsent_plan: Option<Vec<u8>>,
+}
+
+impl Thinning {
+    fn new(view: View) -> Self {
+        Thinning {
+            view,
+            unsent_plan: None,
+        }
+    }
+
+    /// The line to send for sample `index`, or `None` if `every` thins it out.
+    fn pass<'a>(
+        &mut self,
+        index: u64,
+        line: &'a [u8],
+    ) -> Result<Option<Cow<'a, [u8]>>, serde_json::Error> {
+        if self.view.keeps(index) {
+            self.last(line).map(Some)
+        } else {
+            if let Some(plan) = plan_of(line)? {
+                self.unsent_plan = Some(plan);
+            }
+            Ok(None)
+        }
+    }
+
+    /// `line`, sent whether or not `every` keeps it (the trajectory's last
+    /// sample), carrying a plan thinned out before it.
+    fn last<'a>(&mut self, line: &'a [u8]) -> Result<Cow<'a, [u8]>, serde_json::Error> {
+        let Some(plan) = self.unsent_plan.take() else {
+            return Ok(Cow::Borrowed(line));
+        };
+        if plan_of(line)?.is_some() {
+            return Ok(Cow::Borrowed(line)); // its own plan is the latest
+        }
+        let body = line.strip_suffix(b"}").unwrap_or(line);
+        let mut out = Vec::with_capacity(line.len() + plan.len() + 9);
+        out.extend_from_slice(body);
+        out.extend_from_slice(b",\"plan\":");
+        out.extend_from_slice(&plan);
+        out.push(b'}');
+        Ok(Cow::Owned(out))
+    }
+}
+
+/// The raw value of a stored line's `plan`, if it has one (parsed only when
+/// the key occurs in it: most lines of most trajectories have no plan).
+fn plan_of(line: &[u8]) -> Result<Option<Vec<u8>>, serde_json::Error> {
+    if !line.windows(7).any(|w| w == b"\"plan\":") {
+        return Ok(None);
+    }
+    let sample: std::collections::HashMap<&str, &RawValue> = serde_json::from_slice(line)?;
+    Ok(sample.get("plan").map(|raw| raw.get().as_bytes().to_vec()))
+}
+
 fn parse_fields(list: &str) -> Result<u32, ApiError> {
     let known = SAMPLE_FIELDS.join(", ");
     if list.trim().is_empty() {
@@ -295,7 +365,7 @@ impl Format {
             pattern = r"^(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance|waypoint|planner|plan)(,(t|x|y|theta|v|omega|ranges|grades|mode|sense|delta|turn_sum|target_angle|steer|clearance|waypoint|planner|plan))*$",
             example = "t,x,y,theta"),
         ("every" = Option<u64>, Query,
-            description = "Keep every N-th sample (indices 0, N, 2N, …) and always the last one; 1 to 1 000 000 (default 1).",
+            description = "Keep every N-th sample (indices 0, N, 2N, …) and always the last one; 1 to 1 000 000 (default 1). A global planner's `plan` on a sample left out rides on the next sample kept (the latest plan when several were left out).",
             minimum = 1, maximum = 1_000_000, example = 10),
         ("Last-Event-ID" = Option<String>, Header,
             description = "SSE only: the index of the last sample received; the stream resumes after it (a value that is not a sample index starts from the first sample)."),
@@ -519,6 +589,7 @@ async fn stream_body(
     let mut index = 0u64;
     // The latest sample read and not sent: sent at the end, being the last.
     let mut pending: Option<Vec<u8>> = None;
+    let mut thinning = Thinning::new(view);
     let mut first_batch = Some(first_batch);
     loop {
         let chunks = match first_batch.take() {
@@ -542,14 +613,16 @@ async fn stream_body(
                 let mut out = Vec::with_capacity(text.len() + 1);
                 let mut tail = None;
                 for line in lines(&text) {
-                    if view.keeps(index) {
-                        if let Err(e) = emit(format, view, line, &mut first, &mut out) {
-                            return failed(e);
+                    match thinning.pass(index, line) {
+                        Ok(Some(line)) => {
+                            if let Err(e) = emit(format, view, &line, &mut first, &mut out) {
+                                return failed(e);
+                            }
+                            tail = None;
+                            pending = None;
                         }
-                        tail = None;
-                        pending = None;
-                    } else {
-                        tail = Some(line);
+                        Ok(None) => tail = Some(line),
+                        Err(e) => return failed(e),
                     }
                     index += 1;
                 }
@@ -568,6 +641,10 @@ async fn stream_body(
     }
     if let Some(line) = pending {
         let mut out = Vec::with_capacity(line.len() + 1);
+        let line = match thinning.last(&line) {
+            Ok(line) => line,
+            Err(e) => return failed(e),
+        };
         if let Err(e) = emit(format, view, &line, &mut first, &mut out) {
             return failed(e);
         }
@@ -605,6 +682,7 @@ async fn stream_events(
     // The latest sample read and not sent (thinned out by `every`): sent
     // before `end`, being the last one.
     let mut pending: Option<(u64, Vec<u8>)> = None;
+    let mut thinning = Thinning::new(view);
     let mut first_batch = Some(first_batch);
     loop {
         // Read the status before the chunks: a job seen finished has all of
@@ -646,13 +724,20 @@ async fn stream_events(
                         continue;
                     }
                     next_sample = index + 1;
-                    if !view.keeps(index) {
-                        tail = Some((index, line));
-                        continue;
-                    }
+                    let line = match thinning.pass(index, line) {
+                        Ok(Some(line)) => line,
+                        Ok(None) => {
+                            tail = Some((index, line));
+                            continue;
+                        }
+                        Err(_) => {
+                            tracing::error!(job_id = %id, index, "a stored sample is not a JSON object");
+                            return;
+                        }
+                    };
                     tail = None;
                     pending = None;
-                    let Ok(event) = sample_event(view, index, line) else {
+                    let Ok(event) = sample_event(view, index, &line) else {
                         tracing::error!(job_id = %id, index, "a stored sample is not a JSON object");
                         return;
                     };
@@ -667,6 +752,9 @@ async fn stream_events(
         }
         if job.status.is_terminal() {
             if let Some((index, line)) = pending.take() {
+                let Ok(line) = thinning.last(&line) else {
+                    return;
+                };
                 let Ok(event) = sample_event(view, index, &line) else {
                     return;
                 };

@@ -64,6 +64,94 @@ async fn a_global_planner_episode_records_its_plans_waypoints_and_replans() {
     app.stop().await;
 }
 
+/// The plans `?every=N` should show: each sent sample (indices 0, N, 2N, …
+/// and the last) carries the latest plan made since the sample sent before
+/// it, its own or a thinned-out one's.
+fn plans_when_thinned(samples: &[Value], every: usize) -> Vec<(usize, Value)> {
+    let mut expected = Vec::new();
+    let mut unsent = None;
+    for (i, sample) in samples.iter().enumerate() {
+        if let Some(plan) = sample.get("plan") {
+            unsent = Some(plan.clone());
+        }
+        if (i % every == 0 || i == samples.len() - 1)
+            && let Some(plan) = unsent.take()
+        {
+            expected.push((i, plan));
+        }
+    }
+    expected
+}
+
+#[tokio::test]
+async fn every_n_keeps_the_plans_of_the_samples_it_thins_out() {
+    let app = spawn_app().await;
+    let id = app
+        .submit_episode(json!({
+            "scenario": wrong_map(),
+            "planner": {"kind": "global", "lookahead": 0.8},
+            "seed": 1,
+            "max_steps": 20000
+        }))
+        .await;
+    let episode = app.wait_finished(&format!("/v1/episodes/{id}")).await;
+    assert_eq!(episode["outcome"], "reached_goal", "{episode}");
+    let path = format!("/v1/episodes/{id}/trajectory");
+    let full = app.get_json(&path).await;
+    let samples = full["samples"].as_array().unwrap().clone();
+    let plan_indices: Vec<usize> = (0..samples.len())
+        .filter(|&i| samples[i].get("plan").is_some())
+        .collect();
+    assert!(
+        plan_indices.len() >= 2,
+        "a start plan and a replan: {plan_indices:?}"
+    );
+    // One `every` that thins out the replan, one larger than the episode.
+    let replan = plan_indices[1];
+    let every = (2..).find(|n| !replan.is_multiple_of(*n)).unwrap();
+    for every in [every, samples.len() + 1] {
+        let expected = plans_when_thinned(&samples, every);
+        let indices: Vec<usize> = (0..samples.len())
+            .filter(|i| i % every == 0 || *i == samples.len() - 1)
+            .collect();
+        let thinned = app.get_json(&format!("{path}?every={every}")).await;
+        let thinned = thinned["samples"].as_array().unwrap();
+        assert_eq!(thinned.len(), indices.len());
+        let got: Vec<(usize, Value)> = thinned
+            .iter()
+            .zip(&indices)
+            .filter_map(|(s, i)| s.get("plan").map(|p| (*i, p.clone())))
+            .collect();
+        assert_eq!(got, expected, "every={every}");
+        // Apart from the plan, each sent sample is the stored one.
+        for (sample, i) in thinned.iter().zip(&indices) {
+            let mut sample = sample.clone();
+            let mut stored = samples[*i].clone();
+            sample.as_object_mut().unwrap().remove("plan");
+            stored.as_object_mut().unwrap().remove("plan");
+            assert_eq!(sample, stored, "sample {i}");
+        }
+        // The live stream thins the same way.
+        let events = SseReader::new(
+            app.client
+                .get(app.url(&format!("{path}?every={every}")))
+                .header("accept", "text/event-stream")
+                .send()
+                .await
+                .unwrap(),
+        )
+        .collect()
+        .await;
+        let streamed: Vec<Value> = events
+            .iter()
+            .filter(|e| e.event == "sample")
+            .map(|e| serde_json::from_str(&e.data).unwrap())
+            .collect();
+        assert_eq!(&streamed, thinned, "every={every} over SSE");
+    }
+    app.stop().await;
+}
+
 #[tokio::test]
 async fn without_a_planner_nothing_new_appears_in_episodes_samples_or_metrics() {
     let app = spawn_app().await;
