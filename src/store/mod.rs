@@ -170,6 +170,7 @@ mod events;
 mod jobs;
 mod keys;
 mod lease;
+mod migrations;
 mod owners;
 mod page;
 mod retention;
@@ -180,7 +181,7 @@ mod trajectories;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use sqlx::migrate::Migrator;
+use migrations::{POSTGRES_MIGRATOR, SQLITE_MIGRATOR};
 use sqlx::postgres::{PgListener, PgPool, PgPoolOptions};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
@@ -199,14 +200,6 @@ pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Positi
 pub use retention::{MAX_DELETE_BYTES, timestamp_before};
 pub use scenarios::ScenarioRecord;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
-
-/// The embedded SQLite migrations (`migrations/sqlite/` at build time). They
-/// were in `migrations/` before PostgreSQL came; sqlx records versions and
-/// checksums, not paths, so databases made then open unchanged.
-static SQLITE_MIGRATOR: Migrator = sqlx::migrate!("./migrations/sqlite");
-
-/// The embedded PostgreSQL migrations (`migrations/postgres/`).
-static POSTGRES_MIGRATOR: Migrator = sqlx::migrate!("./migrations/postgres");
 
 /// How long a statement waits for SQLite's write lock before failing.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);

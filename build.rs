@@ -1,4 +1,0 @@
-//! Re-embed `migrations/` (via `sqlx::migrate!()`) whenever a migration changes.
-fn main() {
-    println!("cargo:rerun-if-changed=migrations");
-}
