@@ -61,6 +61,16 @@ pub struct SwitchingParams {
     pub retrigger_cooldown: f64,
     /// The leave rule.
     pub leave_rule: LeaveRule,
+    /// Option (not the paper's; 0, the default, is off): a virtual-target
+    /// episode also ends when the target is *in sight* — nearer than this
+    /// many metres, inside the sonar ring's field of view, the two sonars
+    /// either side of its bearing echoing nothing nearer than it — and
+    /// nearer than both where the episode began and any earlier leave on
+    /// sight (the Bug family's progress condition, so sight cannot loop).
+    /// The sonars then read out to this range instead of only the fuzzy
+    /// clip. Measured against the paper's rule in docs/MAPS.md ("Leaving
+    /// the wall on sight"); docs/PAPER.md N1. 0 to 5 m.
+    pub sight_range: f64,
 }
 
 impl Default for SwitchingParams {
@@ -78,9 +88,13 @@ impl Default for SwitchingParams {
             min_episode_shift: deg(10.0),
             retrigger_cooldown: 1.0,
             leave_rule: LeaveRule::Pledge,
+            sight_range: 0.0,
         }
     }
 }
+
+/// Largest `sight_range`: the P3-DX sonars' 5 m.
+pub const MAX_SIGHT_RANGE: f64 = 5.0;
 
 /// Bounds of the tunable switching fields, `(name, lo, hi)`.
 pub const SWITCHING_BOUNDS: [(&str, f64, f64); 11] = [
@@ -142,6 +156,13 @@ impl NavigatorParams {
         for ((name, lo, hi), value) in SWITCHING_BOUNDS.iter().zip(self.switching.values()) {
             v.in_range(value, *lo, *hi, &format!("/switching/{name}"), name);
         }
+        v.in_range(
+            self.switching.sight_range,
+            0.0,
+            MAX_SIGHT_RANGE,
+            "/switching/sight_range",
+            "sight_range",
+        );
     }
 }
 
@@ -159,6 +180,10 @@ pub struct GeneticFuzzy {
     prev_heading: Option<f64>,
     entered_at: f64,
     left_at: f64,
+    /// Distance to the target when the current episode began (`sight_range`).
+    entered_distance: f64,
+    /// Distance to the target at the last leave on sight (`sight_range`).
+    sight_left_at: f64,
 }
 
 impl GeneticFuzzy {
@@ -176,13 +201,15 @@ impl GeneticFuzzy {
             prev_heading: None,
             entered_at: 0.0,
             left_at: f64::NEG_INFINITY,
+            entered_distance: f64::INFINITY,
+            sight_left_at: f64::INFINITY,
         }
     }
 }
 
 impl Controller for GeneticFuzzy {
     fn sensing_range(&self) -> f64 {
-        self.flc.params().obstacle_range
+        self.flc.params().obstacle_range.max(self.p.sight_range)
     }
 
     fn decide(&mut self, obs: &Observation<'_>) -> Decision {
@@ -193,6 +220,7 @@ impl Controller for GeneticFuzzy {
         }
         self.prev_heading = Some(heading);
         let real_bearing = atan2(obs.goal.y - obs.pose.y, obs.goal.x - obs.pose.x);
+        let goal_distance = (obs.goal - obs.pose.position()).norm();
         let g = self.flc.grades(obs.ranges);
         let u_real = wrap_angle(real_bearing - heading);
 
@@ -214,6 +242,7 @@ impl Controller for GeneticFuzzy {
                 self.episode_max_shift = 0.0;
                 self.turn_sum = 0.0;
                 self.entered_at = obs.t;
+                self.entered_distance = goal_distance;
             }
         }
 
@@ -235,7 +264,13 @@ impl Controller for GeneticFuzzy {
             };
             let long_enough = obs.t - self.entered_at >= p.min_episode_time
                 || self.episode_max_shift > p.min_episode_shift;
-            if way_free && counter_home && long_enough {
+            let in_sight = p.sight_range > 0.0
+                && goal_distance < self.entered_distance.min(self.sight_left_at)
+                && goal_in_sight(obs, goal_distance, u_real, p.sight_range);
+            if long_enough && (in_sight || (way_free && counter_home)) {
+                if !(way_free && counter_home) {
+                    self.sight_left_at = goal_distance;
+                }
                 self.mode = Mode::Real;
                 self.delta = 0.0;
                 self.left_at = obs.t;
@@ -266,5 +301,124 @@ impl Controller for GeneticFuzzy {
                 steer: out.steer,
             },
         }
+    }
+}
+
+/// Whether the target is in sight: within `range`, inside the ring's field
+/// of view, and the two sonars either side of its bearing `u` (relative to
+/// the heading) echo nothing nearer than it. Ranges are from the sonars'
+/// mounts, which sit ahead of the centre the distance is measured from, so
+/// an echo at exactly `distance` is beyond the target.
+fn goal_in_sight(obs: &Observation<'_>, distance: f64, u: f64, range: f64) -> bool {
+    if distance > range {
+        return false;
+    }
+    let (mut left, mut right) = (None::<(usize, f64)>, None::<(usize, f64)>);
+    for (i, mount) in obs.sonars.iter().enumerate() {
+        let off = wrap_angle(mount.heading - u);
+        if off >= 0.0 && left.is_none_or(|(_, best)| off < best) {
+            left = Some((i, off));
+        }
+        if off <= 0.0 && right.is_none_or(|(_, best)| off > best) {
+            right = Some((i, off));
+        }
+    }
+    // A gap wider than a right angle between two sonars is the ring's
+    // blind side (the P3-DX's widest front gap is 40°, its back 180°).
+    match (left, right) {
+        (Some((l, lo)), Some((r, ro))) if lo - ro <= std::f64::consts::FRAC_PI_2 => {
+            obs.ranges[l] >= distance && obs.ranges[r] >= distance
+        }
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Point, Pose};
+    use crate::robot::P3DX_SONARS;
+
+    const NO_ECHO: f64 = f64::INFINITY;
+
+    /// At the origin facing +x, the goal at `(x, y)`.
+    fn in_sight(ranges: [f64; 8], x: f64, y: f64, range: f64) -> bool {
+        let obs = Observation {
+            t: 0.0,
+            dt: 0.1,
+            pose: Pose {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+            },
+            goal: Point::new(x, y),
+            ranges: &ranges,
+            sonars: &P3DX_SONARS,
+        };
+        let distance = x.hypot(y);
+        in_sight_of(&obs, distance, range)
+    }
+
+    fn in_sight_of(obs: &Observation<'_>, distance: f64, range: f64) -> bool {
+        let u = atan2(obs.goal.y, obs.goal.x);
+        goal_in_sight(obs, distance, u, range)
+    }
+
+    #[test]
+    fn a_goal_ahead_with_nothing_between_is_in_sight_within_the_range_only() {
+        assert!(in_sight([NO_ECHO; 8], 2.0, 0.0, 3.0));
+        assert!(!in_sight([NO_ECHO; 8], 2.0, 0.0, 1.5), "beyond the range");
+        // Echoes beyond the goal do not hide it.
+        assert!(in_sight([2.5; 8], 2.0, 0.0, 3.0));
+    }
+
+    #[test]
+    fn an_echo_nearer_than_the_goal_on_either_side_of_its_bearing_hides_it() {
+        // Straight ahead lies between S3 (+10°) and S4 (−10°).
+        let mut ranges = [NO_ECHO; 8];
+        ranges[3] = 1.0;
+        assert!(!in_sight(ranges, 2.0, 0.0, 3.0));
+        let mut ranges = [NO_ECHO; 8];
+        ranges[4] = 1.0;
+        assert!(!in_sight(ranges, 2.0, 0.0, 3.0));
+        // A sonar not beside the bearing does not matter: S0 looks left.
+        let mut ranges = [NO_ECHO; 8];
+        ranges[0] = 0.3;
+        assert!(in_sight(ranges, 2.0, 0.0, 3.0));
+        // At 40° left the bearing lies between S1 (+50°) and S2 (+30°).
+        let (x, y) = (2.0 * deg(40.0).cos(), 2.0 * deg(40.0).sin());
+        let mut ranges = [NO_ECHO; 8];
+        ranges[3] = 0.3;
+        assert!(in_sight(ranges, x, y, 3.0), "S3 is not beside 40°");
+        ranges[1] = 1.9;
+        assert!(!in_sight(ranges, x, y, 3.0));
+    }
+
+    #[test]
+    fn a_goal_behind_the_ring_is_never_in_sight() {
+        assert!(!in_sight([NO_ECHO; 8], -2.0, 0.0, 3.0));
+        assert!(!in_sight([NO_ECHO; 8], -0.5, 1.0, 3.0), "behind S0's 90°");
+        assert!(in_sight([NO_ECHO; 8], 0.0, 1.0, 3.0), "on S0's axis");
+    }
+
+    #[test]
+    fn the_options_are_off_by_default_and_sight_widens_the_sensing_range() {
+        let paper = NavigatorParams::default();
+        assert_eq!(paper.switching.sight_range, 0.0);
+        assert_eq!(
+            GeneticFuzzy::new(paper).sensing_range(),
+            paper.fuzzy.obstacle_range
+        );
+        let mut sight = paper;
+        sight.switching.sight_range = 3.0;
+        assert_eq!(GeneticFuzzy::new(sight).sensing_range(), 3.0);
+        let mut v = Validator::default();
+        sight.switching.sight_range = 5.5;
+        sight.validate(&mut v);
+        let errors = v.finish().expect_err("5.5 m is beyond the sonars");
+        assert!(
+            format!("{errors:?}").contains("/switching/sight_range"),
+            "{errors:?}"
+        );
     }
 }

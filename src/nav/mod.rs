@@ -14,13 +14,13 @@ pub mod wall_follow;
 
 pub use baselines::{Leave, WallFollowParams, WallFollower, XuTso, XuTsoParams};
 pub use genetic_fuzzy::{
-    GeneticFuzzy, LeaveRule, NavigatorParams, SWITCHING_BOUNDS, SwitchingParams,
+    GeneticFuzzy, LeaveRule, MAX_SIGHT_RANGE, NavigatorParams, SWITCHING_BOUNDS, SwitchingParams,
 };
 pub use pure_fuzzy::{PureFuzzy, PureFuzzyParams};
 
 use crate::fuzzy::Grades;
 use crate::geometry::{Point, Pose};
-use crate::robot::SONAR_COUNT;
+use crate::robot::{SONAR_COUNT, SonarMount};
 use crate::validation::{ValidationErrors, from_json_value};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -38,6 +38,8 @@ pub struct Observation<'a> {
     pub goal: Point,
     /// The eight sonar ranges, metres; `f64::INFINITY` is no echo.
     pub ranges: &'a [f64; SONAR_COUNT],
+    /// Where the sonars sit and look (the robot's ring).
+    pub sonars: &'a [SonarMount; SONAR_COUNT],
 }
 
 /// Which target the controller steers to.

@@ -160,6 +160,7 @@ pub fn run_planned_episode<O: Observer + ?Sized>(
             pose,
             goal: planned.as_ref().map_or(goal, |p| p.carrot),
             ranges: &ranges,
+            sonars: &robot.sonars,
         });
         let tel = decision.telemetry;
         if tel.mode == Mode::Virtual && last_mode == Mode::Real {
