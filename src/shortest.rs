@@ -11,61 +11,18 @@
 //! a few centimetres of the true shortest path (never below it, up to the
 //! grid's resolution).
 
+use crate::astar::{GridFrame, search};
 use crate::geometry::Point;
 use crate::scenario::Scenario;
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 /// Most grid cells the search may use.
 pub const MAX_CELLS: usize = 4_000_000;
 /// The finest cell, metres.
 pub const FINEST_CELL: f64 = 0.05;
 
-struct Grid {
-    origin: Point,
-    cell: f64,
-    width: usize,
-    height: usize,
-    free: Vec<bool>,
-}
-
-impl Grid {
-    fn centre(&self, i: usize) -> Point {
-        let (x, y) = (i % self.width, i / self.width);
-        Point::new(
-            self.origin.x + (x as f64 + 0.5) * self.cell,
-            self.origin.y + (y as f64 + 0.5) * self.cell,
-        )
-    }
-
-    fn index_of(&self, p: Point) -> Option<usize> {
-        let x = ((p.x - self.origin.x) / self.cell).floor();
-        let y = ((p.y - self.origin.y) / self.cell).floor();
-        (x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height)
-            .then(|| y as usize * self.width + x as usize)
-    }
-}
-
 fn clear(scenario: &Scenario, p: Point) -> bool {
     let r = scenario.robot.body_radius;
     !scenario.world.is_inside_solid(p) && scenario.world.distance_within(p, r + 1e-9) >= r
-}
-
-#[derive(PartialEq)]
-struct Open(f64, usize);
-impl Eq for Open {}
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .0
-            .total_cmp(&self.0)
-            .then_with(|| other.1.cmp(&self.1))
-    }
-}
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
 }
 
 /// The length of the shortest collision-free path from the start to within
@@ -79,103 +36,30 @@ pub fn shortest_path_length(scenario: &Scenario) -> Option<f64> {
 pub fn shortest_path(scenario: &Scenario) -> Option<Vec<Point>> {
     let start = scenario.start.position();
     let goal = scenario.goal;
-    let (mut lo, mut hi) = (
-        Point::new(start.x.min(goal.x), start.y.min(goal.y)),
-        Point::new(start.x.max(goal.x), start.y.max(goal.y)),
+    let grid = GridFrame::around(
+        scenario.world.bounds(),
+        start,
+        goal,
+        1.0 + scenario.robot.body_radius,
+        FINEST_CELL,
+        MAX_CELLS,
     );
-    if let Some((a, b)) = scenario.world.bounds() {
-        lo = Point::new(lo.x.min(a.x), lo.y.min(a.y));
-        hi = Point::new(hi.x.max(b.x), hi.y.max(b.y));
-    }
-    let margin = 1.0 + scenario.robot.body_radius;
-    let (lo, hi) = (
-        lo - crate::geometry::Vector::new(margin, margin),
-        hi + crate::geometry::Vector::new(margin, margin),
-    );
-    let area = (hi.x - lo.x) * (hi.y - lo.y);
-    let cell = FINEST_CELL.max((area / MAX_CELLS as f64).sqrt());
-    let width = ((hi.x - lo.x) / cell).ceil() as usize;
-    let height = ((hi.y - lo.y) / cell).ceil() as usize;
-    let mut grid = Grid {
-        origin: lo,
-        cell,
-        width,
-        height,
-        free: Vec::new(),
-    };
-    grid.free = (0..width * height)
+    let s = grid.index_of(start)?;
+    let mut free: Vec<bool> = (0..grid.len())
         .map(|i| clear(scenario, grid.centre(i)))
         .collect();
-    let s = grid.index_of(start)?;
-    grid.free[s] = true; // the validated start is clear even if its cell centre is not
+    free[s] = true; // the validated start is clear even if its cell centre is not
     let tolerance = scenario.goal_tolerance;
-    let h = |i: usize| ((grid.centre(i) - goal).norm() - tolerance).max(0.0);
-    let mut cost = vec![f64::INFINITY; width * height];
-    let mut parent = vec![usize::MAX; width * height];
-    let mut open = BinaryHeap::new();
-    cost[s] = 0.0;
-    open.push(Open(h(s), s));
-    let mut reached = None;
-    while let Some(Open(_, i)) = open.pop() {
-        let here = if i == s { start } else { grid.centre(i) };
-        if (here - goal).norm() <= tolerance {
-            reached = Some(i);
-            break;
-        }
-        let (x, y) = ((i % width) as isize, (i / width) as isize);
-        for (dx, dy) in [
-            (-1, -1),
-            (0, -1),
-            (1, -1),
-            (-1, 0),
-            (1, 0),
-            (-1, 1),
-            (0, 1),
-            (1, 1),
-        ] {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx >= width as isize || ny >= height as isize {
-                continue;
-            }
-            let j = ny as usize * width + nx as usize;
-            if !grid.free[j] {
-                continue;
-            }
-            if dx != 0 && dy != 0 {
-                // No corner cutting between two blocked orthogonal neighbours.
-                let a = y as usize * width + nx as usize;
-                let b = ny as usize * width + x as usize;
-                if !grid.free[a] || !grid.free[b] {
-                    continue;
-                }
-            }
-            let step = if dx != 0 && dy != 0 {
-                cell * std::f64::consts::SQRT_2
-            } else {
-                cell
-            };
-            let c = cost[i] + step;
-            if c < cost[j] {
-                cost[j] = c;
-                parent[j] = i;
-                open.push(Open(c + h(j), j));
-            }
-        }
-    }
-    let end = reached?;
-    let mut cells = vec![end];
-    while let Some(&last) = cells.last() {
-        if last == s {
-            break;
-        }
-        cells.push(parent[last]);
-    }
-    cells.reverse();
-    let mut points: Vec<Point> = cells
-        .iter()
-        .map(|&i| if i == s { start } else { grid.centre(i) })
-        .collect();
-    points = smooth(scenario, &points, cell);
+    let here = |i: usize| if i == s { start } else { grid.centre(i) };
+    let cells = search(
+        &grid,
+        s,
+        |i| free[i].then_some(1.0),
+        |i| ((grid.centre(i) - goal).norm() - tolerance).max(0.0),
+        |i| (here(i) - goal).norm() <= tolerance,
+    )?;
+    let mut points: Vec<Point> = cells.iter().map(|&i| here(i)).collect();
+    points = smooth(scenario, &points, grid.cell);
     Some(points)
 }
 

@@ -1,10 +1,9 @@
 //! The planner's grid: distances to the nearest known (or seen) obstacle,
 //! A* over it, and line-of-sight smoothing (module docs of [`crate::plan`]).
 
-use crate::geometry::{Point, Vector};
+use crate::astar::{GridFrame, search};
+use crate::geometry::Point;
 use crate::world::World;
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 /// Most cells of a planner grid; a finer `resolution` on a bigger map is
 /// coarsened to stay under it.
@@ -18,32 +17,12 @@ const ESCAPE_COST: f64 = 10.0;
 /// clearance they are read against.
 #[derive(Debug, Clone)]
 pub struct Costmap {
-    origin: Point,
-    cell: f64,
-    width: usize,
-    height: usize,
+    frame: GridFrame,
     dist: Vec<f64>,
     marked: Vec<bool>,
     body: f64,
     clearance: f64,
     cap: f64,
-}
-
-#[derive(PartialEq)]
-struct Open(f64, usize);
-impl Eq for Open {}
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .0
-            .total_cmp(&self.0)
-            .then_with(|| other.1.cmp(&self.1))
-    }
-}
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
 }
 
 impl Costmap {
@@ -58,36 +37,24 @@ impl Costmap {
         start: Point,
         goal: Point,
     ) -> Costmap {
-        let (mut lo, mut hi) = (
-            Point::new(start.x.min(goal.x), start.y.min(goal.y)),
-            Point::new(start.x.max(goal.x), start.y.max(goal.y)),
+        let frame = GridFrame::around(
+            world.bounds(),
+            start,
+            goal,
+            1.0 + body + clearance,
+            resolution,
+            MAX_CELLS,
         );
-        if let Some((a, b)) = world.bounds() {
-            lo = Point::new(lo.x.min(a.x), lo.y.min(a.y));
-            hi = Point::new(hi.x.max(b.x), hi.y.max(b.y));
-        }
-        let margin = 1.0 + body + clearance;
-        let (lo, hi) = (
-            lo - Vector::new(margin, margin),
-            hi + Vector::new(margin, margin),
-        );
-        let area = (hi.x - lo.x) * (hi.y - lo.y);
-        let cell = resolution.max((area / MAX_CELLS as f64).sqrt());
-        let width = ((hi.x - lo.x) / cell).ceil() as usize;
-        let height = ((hi.y - lo.y) / cell).ceil() as usize;
-        let cap = body + clearance + cell;
+        let cap = body + clearance + frame.cell;
         let mut map = Costmap {
-            origin: lo,
-            cell,
-            width,
-            height,
+            frame,
             dist: Vec::new(),
-            marked: vec![false; width * height],
+            marked: vec![false; frame.len()],
             body,
             clearance,
             cap,
         };
-        map.dist = (0..width * height)
+        map.dist = (0..frame.len())
             .map(|i| {
                 let c = map.centre(i);
                 if world.is_inside_solid(c) {
@@ -102,27 +69,20 @@ impl Costmap {
 
     /// Cell side, metres.
     pub fn cell(&self) -> f64 {
-        self.cell
+        self.frame.cell
     }
 
     /// Grid size in cells `(width, height)`.
     pub fn size(&self) -> (usize, usize) {
-        (self.width, self.height)
+        (self.frame.width, self.frame.height)
     }
 
     fn centre(&self, i: usize) -> Point {
-        let (x, y) = (i % self.width, i / self.width);
-        Point::new(
-            self.origin.x + (x as f64 + 0.5) * self.cell,
-            self.origin.y + (y as f64 + 0.5) * self.cell,
-        )
+        self.frame.centre(i)
     }
 
     fn index_of(&self, p: Point) -> Option<usize> {
-        let x = ((p.x - self.origin.x) / self.cell).floor();
-        let y = ((p.y - self.origin.y) / self.cell).floor();
-        (x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height)
-            .then(|| y as usize * self.width + x as usize)
+        self.frame.index_of(p)
     }
 
     /// The distance to the nearest known or seen obstacle at `p`'s cell
@@ -147,11 +107,14 @@ impl Costmap {
             return false;
         }
         self.marked[k] = true;
-        let reach = (self.cap / self.cell).ceil() as isize + 1;
-        let (kx, ky) = ((k % self.width) as isize, (k / self.width) as isize);
-        for y in (ky - reach).max(0)..=(ky + reach).min(self.height as isize - 1) {
-            for x in (kx - reach).max(0)..=(kx + reach).min(self.width as isize - 1) {
-                let i = y as usize * self.width + x as usize;
+        let reach = (self.cap / self.frame.cell).ceil() as isize + 1;
+        let (kx, ky) = (
+            (k % self.frame.width) as isize,
+            (k / self.frame.width) as isize,
+        );
+        for y in (ky - reach).max(0)..=(ky + reach).min(self.frame.height as isize - 1) {
+            for x in (kx - reach).max(0)..=(kx + reach).min(self.frame.width as isize - 1) {
+                let i = y as usize * self.frame.width + x as usize;
                 let d = (self.centre(i) - p).norm();
                 if d < self.dist[i] {
                     self.dist[i] = d;
@@ -177,7 +140,7 @@ impl Costmap {
     /// Whether every point of `a → b` (sampled at half a cell) lies in a cell
     /// at least `need` from obstacles.
     pub fn line_clear(&self, a: Point, b: Point, need: f64) -> bool {
-        let n = ((b - a).norm() / (0.5 * self.cell)).ceil().max(1.0) as usize;
+        let n = ((b - a).norm() / (0.5 * self.frame.cell)).ceil().max(1.0) as usize;
         (1..=n).all(|k| {
             let p = a + (b - a) * (k as f64 / n as f64);
             self.index_of(p).is_some_and(|i| self.dist[i] >= need)
@@ -191,8 +154,7 @@ impl Costmap {
         let s = self.index_of(from)?;
         let g = self.index_of(goal);
         let goal_open = g.is_some_and(|g| self.factor(g).is_some());
-        let escape = self.body + self.clearance + 2.0 * self.cell;
-        let (w, h) = (self.width as isize, self.height as isize);
+        let escape = self.body + self.clearance + 2.0 * self.frame.cell;
         let step_factor = |i: usize| -> Option<f64> {
             self.factor(i).or_else(|| {
                 ((self.centre(i) - from).norm() <= escape && i != usize::MAX).then_some(ESCAPE_COST)
@@ -206,72 +168,7 @@ impl Costmap {
             }
         };
         let heuristic = |i: usize| (self.centre(i) - goal).norm();
-        let n = self.width * self.height;
-        let mut cost = vec![f64::INFINITY; n];
-        let mut parent = vec![usize::MAX; n];
-        let mut closed = vec![false; n];
-        let mut open = BinaryHeap::new();
-        cost[s] = 0.0;
-        open.push(Open(heuristic(s), s));
-        let mut reached = None;
-        while let Some(Open(_, i)) = open.pop() {
-            if closed[i] {
-                continue;
-            }
-            closed[i] = true;
-            if is_goal(i) {
-                reached = Some(i);
-                break;
-            }
-            let (x, y) = ((i % self.width) as isize, (i / self.width) as isize);
-            for (dx, dy) in [
-                (-1, -1),
-                (0, -1),
-                (1, -1),
-                (-1, 0),
-                (1, 0),
-                (-1, 1),
-                (0, 1),
-                (1, 1),
-            ] {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= w || ny >= h {
-                    continue;
-                }
-                let j = ny as usize * self.width + nx as usize;
-                if closed[j] {
-                    continue;
-                }
-                let Some(f) = step_factor(j) else {
-                    continue;
-                };
-                let length = if dx != 0 && dy != 0 {
-                    let a = y as usize * self.width + nx as usize;
-                    let b = ny as usize * self.width + x as usize;
-                    if step_factor(a).is_none() || step_factor(b).is_none() {
-                        continue;
-                    }
-                    self.cell * std::f64::consts::SQRT_2
-                } else {
-                    self.cell
-                };
-                let c = cost[i] + length * f;
-                if c < cost[j] {
-                    cost[j] = c;
-                    parent[j] = i;
-                    open.push(Open(c + heuristic(j), j));
-                }
-            }
-        }
-        let end = reached?;
-        let mut cells = vec![end];
-        while let Some(&last) = cells.last() {
-            if last == s {
-                break;
-            }
-            cells.push(parent[last]);
-        }
-        cells.reverse();
+        let cells = search(&self.frame, s, step_factor, heuristic, is_goal)?;
         let mut points: Vec<Point> = cells.iter().map(|&i| self.centre(i)).collect();
         points[0] = from;
         if goal_open {

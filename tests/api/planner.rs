@@ -17,9 +17,8 @@ fn wrong_map() -> Value {
     })
 }
 
-#[tokio::test]
-async fn a_global_planner_episode_records_its_plans_waypoints_and_replans() {
-    let app = spawn_app().await;
+/// The wrong map's episode with a global planner (lookahead 0.8 m), run to its end.
+async fn wrong_map_episode(app: &TestApp) -> (String, Value) {
     let id = app
         .submit_episode(json!({
             "scenario": wrong_map(),
@@ -29,6 +28,13 @@ async fn a_global_planner_episode_records_its_plans_waypoints_and_replans() {
         }))
         .await;
     let episode = app.wait_finished(&format!("/v1/episodes/{id}")).await;
+    (id, episode)
+}
+
+#[tokio::test]
+async fn a_global_planner_episode_records_its_plans_waypoints_and_replans() {
+    let app = spawn_app().await;
+    let (id, episode) = wrong_map_episode(&app).await;
     assert_eq!(episode["status"], "completed", "{episode}");
     // Complete parameters: the one given and the defaults.
     assert_eq!(episode["planner"]["kind"], "global");
@@ -86,15 +92,7 @@ fn plans_when_thinned(samples: &[Value], every: usize) -> Vec<(usize, Value)> {
 #[tokio::test]
 async fn every_n_keeps_the_plans_of_the_samples_it_thins_out() {
     let app = spawn_app().await;
-    let id = app
-        .submit_episode(json!({
-            "scenario": wrong_map(),
-            "planner": {"kind": "global", "lookahead": 0.8},
-            "seed": 1,
-            "max_steps": 20000
-        }))
-        .await;
-    let episode = app.wait_finished(&format!("/v1/episodes/{id}")).await;
+    let (id, episode) = wrong_map_episode(&app).await;
     assert_eq!(episode["outcome"], "reached_goal", "{episode}");
     let path = format!("/v1/episodes/{id}/trajectory");
     let full = app.get_json(&path).await;
