@@ -333,7 +333,9 @@ fn wrap(line: &str, width: usize) -> Vec<String> {
 /// The logic of each kind around the rule base, in one sentence.
 fn outer_logic(kind: ControllerKind) -> &'static str {
     match kind {
-        ControllerKind::GeneticFuzzy => {
+        ControllerKind::GeneticFuzzy
+        | ControllerKind::GeneticFuzzyTuned
+        | ControllerKind::GeneticFuzzyTunedRay1 => {
             "the actual-virtual target switch (section 2, Figs. 2, 6 and 8): target_angle is the angle to the real target, or to a virtual target shifted by delta while a wall is followed; the switch is driven by the obstacle grades and the sum of turned angles"
         }
         ControllerKind::HeadingOnly => {

@@ -38,6 +38,7 @@ pub mod scenario;
 pub mod shortest;
 pub mod sim;
 pub mod store;
+pub mod tuned;
 pub mod tuning;
 pub mod validation;
 pub mod world;

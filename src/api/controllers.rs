@@ -1,6 +1,7 @@
-//! `/v1/controllers`: the built-in defaults (id = kind) and the controllers
-//! completed tuning jobs created. Any of them can drive an episode through
-//! `controller_id`.
+//! `/v1/controllers`: the built-in defaults (id = kind), the shipped tuned
+//! controllers (`genetic_fuzzy_tuned`, `genetic_fuzzy_tuned_ray1`: id =
+//! kind, with their `provenance`) and the controllers completed tuning jobs
+//! created. Any of them can drive an episode through `controller_id`.
 
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderValue, StatusCode, Uri, header};
@@ -32,6 +33,12 @@ pub struct Controller {
     pub source: ControllerSource,
     /// When it was stored (`null` for built-ins).
     pub created_at: Option<String>,
+    /// A shipped tuned controller's provenance: the recipe and its seeds,
+    /// the commit it ran at, the training, selection and validation sets
+    /// and its scores (docs/TUNING.md). Absent for every other controller.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub provenance: Option<Value>,
 }
 
 /// Where a controller came from: `"builtin"` (a kind's defaults, part of the
@@ -74,6 +81,7 @@ fn builtin(kind: ControllerKind) -> Controller {
         params: defaults,
         source: ControllerSource::Builtin(Builtin::Builtin),
         created_at: None,
+        provenance: kind.tuned().map(|t| t.provenance.clone()),
     }
 }
 
@@ -86,6 +94,7 @@ fn from_record(r: ControllerRecord) -> Result<Controller, ApiError> {
         params: r.params,
         source,
         created_at: Some(r.created_at),
+        provenance: None,
     })
 }
 
@@ -127,7 +136,11 @@ pub(super) async fn resolve(
     Ok(Some((controller, config)))
 }
 
-/// List controllers: the built-in defaults first, then tuned ones, newest first.
+/// List controllers: the built-in kinds first, then stored ones, newest first.
+///
+/// The built-ins are each kind's defaults and the shipped tuned
+/// controllers (`genetic_fuzzy_tuned`, `genetic_fuzzy_tuned_ray1`), which
+/// carry their `provenance`.
 #[utoipa::path(
     get, path = "/v1/controllers", tag = "controllers",
     params(ListParams),
@@ -231,7 +244,13 @@ async fn export_controller(
         .await?
         .ok_or_else(|| ApiError::not_found("controller", &id))?;
     let source = match &controller.source {
-        ControllerSource::Builtin(_) => "source: built-in defaults".to_owned(),
+        ControllerSource::Builtin(_) => match config.kind().tuned() {
+            Some(t) => format!(
+                "source: shipped tuned parameters (data/tuned/{}.json)",
+                t.id
+            ),
+            None => "source: built-in defaults".to_owned(),
+        },
         ControllerSource::Tuned { tuning_job } => format!("source: tuning job {tuning_job}"),
     };
     let mut provenance = vec![format!("controller: {}", controller.id), source];

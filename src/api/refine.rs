@@ -252,7 +252,13 @@ fn either_or(doc: &mut Value) {
 /// Which parameter set each controller kind takes (`ControllerSpec::build`).
 const PARAMS_OF_KIND: &[(&[&str], &str)] = &[
     (
-        &["genetic_fuzzy", "heading_only", "binary_grades"],
+        &[
+            "genetic_fuzzy",
+            "heading_only",
+            "binary_grades",
+            "genetic_fuzzy_tuned",
+            "genetic_fuzzy_tuned_ray1",
+        ],
         "NavigatorParams",
     ),
     (&["pure_fuzzy"], "PureFuzzyParams"),

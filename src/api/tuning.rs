@@ -103,6 +103,15 @@ pub struct TuningRequest {
     /// default, the map-less navigator) or `{"kind": "global", …}`.
     #[serde(default)]
     pub planner: Option<crate::plan::PlannerSpec>,
+    /// Which fields are genes: `paper` (the default, 16 genes) or
+    /// `extended` (also the sonar clip `obstacle_range`, 0.30–0.80 m, and
+    /// `max_turn_rate`, 30–100°/s).
+    #[serde(default)]
+    pub genes: Option<crate::tuning::GeneSet>,
+    /// A near-contact penalty in the fitness (default none): every episode
+    /// loses `weight · max(0, 1 − min_clearance / clearance)`.
+    #[serde(default)]
+    pub near_contact: Option<crate::tuning::NearContact>,
 }
 
 impl TuningRequest {
@@ -126,6 +135,8 @@ impl TuningRequest {
             max_steps: self.max_steps,
             episode_seeds: self.episode_seeds.clone(),
             planner: self.planner.unwrap_or_default(),
+            genes: self.genes.unwrap_or_default(),
+            near_contact: self.near_contact,
         }
     }
 }

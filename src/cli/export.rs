@@ -58,7 +58,13 @@ pub fn export(args: ExportArgs) -> Result<ExitCode> {
             kind.as_str().to_owned(),
             vec![
                 format!("controller: {}", kind.as_str()),
-                "source: built-in defaults".to_owned(),
+                match kind.tuned() {
+                    Some(t) => format!(
+                        "source: shipped tuned parameters (data/tuned/{}.json)",
+                        t.id
+                    ),
+                    None => "source: built-in defaults".to_owned(),
+                },
             ],
         ),
         None => from_file(Path::new(&args.controller))?,

@@ -7,7 +7,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use culdesac::ga::StepError;
 use culdesac::scenario::{Scenario, ScenarioSpec};
-use culdesac::tuning::{Algorithm, CmaesSettings, TunerState, Tuning, TuningConfig};
+use culdesac::tuning::{
+    Algorithm, CmaesSettings, GeneSet, NearContact, TunerState, Tuning, TuningConfig,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -65,6 +67,17 @@ pub struct TuneArgs {
     /// Planner of every episode: none, global, or a planner object as JSON (see `run --help`).
     #[arg(long, value_parser = super::run::parse_planner, default_value = "none")]
     planner: culdesac::plan::PlannerSpec,
+    /// Which fields are genes: paper (the 16 of the paper's reading) or extended (also the sonar
+    /// clip obstacle_range, 0.30–0.80 m, and max_turn_rate, 30–100°/s).
+    #[arg(long, default_value = "paper")]
+    genes: GeneSet,
+    /// Near-contact penalty: clearance in metres (0, 0.5] below which each episode loses up to
+    /// --near-contact-weight (default: no penalty).
+    #[arg(long, requires = "near_contact_weight")]
+    near_contact_clearance: Option<f64>,
+    /// Near-contact penalty of a run that touched, 0 to 400 (with --near-contact-clearance).
+    #[arg(long, requires = "near_contact_clearance")]
+    near_contact_weight: Option<f64>,
 }
 
 /// Reads a JSON file holding one scenario or an array of scenarios.
@@ -120,6 +133,12 @@ struct MadeFrom {
     /// Absent for the map-less default (so older state files still resume).
     #[serde(default, skip_serializing_if = "culdesac::plan::is_none")]
     planner: culdesac::plan::PlannerSpec,
+    /// Absent for the default gene set.
+    #[serde(default, skip_serializing_if = "GeneSet::is_paper")]
+    genes: GeneSet,
+    /// Absent without a near-contact penalty.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    near_contact: Option<NearContact>,
 }
 
 impl MadeFrom {
@@ -173,6 +192,16 @@ impl MadeFrom {
             "planner",
             format!("{:?}", self.planner),
             format!("{:?}", now.planner),
+        );
+        field(
+            "genes",
+            self.genes.name().to_owned(),
+            now.genes.name().to_owned(),
+        );
+        field(
+            "near-contact penalty",
+            format!("{:?}", self.near_contact),
+            format!("{:?}", now.near_contact),
         );
         out
     }
@@ -252,6 +281,10 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         initial_sigma: args.initial_sigma,
         mu: args.mu,
     });
+    let near_contact = match (args.near_contact_clearance, args.near_contact_weight) {
+        (Some(clearance), Some(weight)) => Some(NearContact { clearance, weight }),
+        _ => None,
+    };
     let made_from = MadeFrom {
         algorithm: args.algorithm,
         cmaes: cmaes.clone(),
@@ -262,6 +295,8 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         episode_seeds: args.episode_seeds.clone(),
         max_steps: args.max_steps,
         planner: args.planner,
+        genes: args.genes,
+        near_contact,
     };
     let config = TuningConfig {
         algorithm: args.algorithm,
@@ -272,6 +307,8 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         max_steps: Some(args.max_steps),
         episode_seeds: Some(args.episode_seeds.clone()),
         planner: args.planner,
+        genes: args.genes,
+        near_contact,
         ..TuningConfig::default()
     };
     let tuning = Tuning::new(scenarios, &config).context("invalid tuning settings")?;
@@ -369,6 +406,12 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     });
     if !args.planner.is_none() {
         file["tuning"]["planner"] = serde_json::to_value(args.planner)?;
+    }
+    if !args.genes.is_paper() {
+        file["tuning"]["genes"] = serde_json::to_value(args.genes)?;
+    }
+    if let Some(nc) = near_contact {
+        file["tuning"]["near_contact"] = serde_json::to_value(nc)?;
     }
     if args.algorithm == Algorithm::Cmaes {
         file["tuning"]["algorithm"] = serde_json::json!("cmaes");

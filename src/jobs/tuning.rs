@@ -34,7 +34,7 @@ use crate::nav::ControllerConfig;
 use crate::scenario::ScenarioSpec;
 use crate::store::ChunkState;
 use crate::store::{ClaimedJob, NewController};
-use crate::tuning::{Tuner, TunerState, Tuning, TuningConfig, from_genome};
+use crate::tuning::{Tuner, TunerState, Tuning, TuningConfig, from_genome_of};
 
 /// What a tuning job runs (its stored payload).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -257,7 +257,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             .fail(&job, "the GA finished without a generation")
             .await;
     };
-    let params = match from_genome(&outcome.best_genome, fitness.base()) {
+    let params = match from_genome_of(&outcome.best_genome, fitness.base(), fitness.genes()) {
         Ok(p) => ControllerConfig::GeneticFuzzy(p).params_json(),
         Err(e) => {
             return worker

@@ -109,6 +109,11 @@ pub enum ControllerKind {
     Bug1,
     /// Xu & Tso's local target switching — a reconstruction.
     XuTso,
+    /// The navigator with the GA-tuned parameters shipped for the 5-ray cone (`crate::tuned`).
+    GeneticFuzzyTuned,
+    /// The navigator with the GA-tuned parameters shipped for the single-ray sonar (`crate::tuned`).
+    #[serde(rename = "genetic_fuzzy_tuned_ray1")]
+    GeneticFuzzyTunedRay1,
 }
 
 impl ControllerKind {
@@ -128,13 +133,15 @@ impl ControllerKind {
             ControllerKind::Bug2 => "bug2",
             ControllerKind::Bug1 => "bug1",
             ControllerKind::XuTso => "xu_tso",
+            ControllerKind::GeneticFuzzyTuned => crate::tuned::CONE,
+            ControllerKind::GeneticFuzzyTunedRay1 => crate::tuned::RAY1,
         }
     }
 
     /// Every kind, in the order comparisons show them (the service lists
     /// each, with its defaults, as a built-in controller whose id is the
     /// kind's name).
-    pub const ALL: [ControllerKind; 8] = [
+    pub const ALL: [ControllerKind; 10] = [
         ControllerKind::GeneticFuzzy,
         ControllerKind::PureFuzzy,
         ControllerKind::HeadingOnly,
@@ -143,7 +150,19 @@ impl ControllerKind {
         ControllerKind::Bug2,
         ControllerKind::Bug1,
         ControllerKind::XuTso,
+        ControllerKind::GeneticFuzzyTuned,
+        ControllerKind::GeneticFuzzyTunedRay1,
     ];
+
+    /// The shipped tuned controller behind a tuned kind (`None` for the others).
+    pub fn tuned(&self) -> Option<&'static crate::tuned::Tuned> {
+        match self {
+            ControllerKind::GeneticFuzzyTuned | ControllerKind::GeneticFuzzyTunedRay1 => {
+                crate::tuned::get(self.as_str())
+            }
+            _ => None,
+        }
+    }
 }
 
 /// A controller as a user names it: a kind and optional parameter overrides.
@@ -178,6 +197,11 @@ pub enum ControllerConfig {
     Bug1(WallFollowParams),
     /// [`XuTso`].
     XuTso(XuTsoParams),
+    /// [`GeneticFuzzy`] whose defaults are the shipped tuned parameters.
+    GeneticFuzzyTuned(NavigatorParams),
+    /// [`GeneticFuzzy`] whose defaults are the shipped single-ray tuned parameters.
+    #[serde(rename = "genetic_fuzzy_tuned_ray1")]
+    GeneticFuzzyTunedRay1(NavigatorParams),
 }
 
 impl Default for ControllerConfig {
@@ -190,10 +214,14 @@ impl ControllerSpec {
     /// Parses and validates the parameters. Pointers are relative to the
     /// controller object (`/params/fuzzy/speed_low`).
     pub fn build(&self) -> Result<ControllerConfig, ValidationErrors> {
-        let params = self
+        let mut params = self
             .params
             .clone()
             .unwrap_or_else(|| serde_json::Value::Object(Default::default()));
+        if let (Some(tuned), serde_json::Value::Object(_)) = (self.kind.tuned(), &params) {
+            let base = serde_json::to_value(tuned.params).expect("parameters serialise");
+            params = crate::tuned::merge(base, params);
+        }
         fn parse<T: serde::de::DeserializeOwned>(
             v: serde_json::Value,
         ) -> Result<T, ValidationErrors> {
@@ -208,6 +236,12 @@ impl ControllerSpec {
             ControllerKind::Bug2 => ControllerConfig::Bug2(parse(params)?),
             ControllerKind::Bug1 => ControllerConfig::Bug1(parse(params)?),
             ControllerKind::XuTso => ControllerConfig::XuTso(parse(params)?),
+            ControllerKind::GeneticFuzzyTuned => {
+                ControllerConfig::GeneticFuzzyTuned(parse(params)?)
+            }
+            ControllerKind::GeneticFuzzyTunedRay1 => {
+                ControllerConfig::GeneticFuzzyTunedRay1(parse(params)?)
+            }
         };
         config.validate().map_err(|e| e.under("/params"))?;
         Ok(config)
@@ -226,6 +260,8 @@ impl ControllerConfig {
             ControllerConfig::Bug2(_) => ControllerKind::Bug2,
             ControllerConfig::Bug1(_) => ControllerKind::Bug1,
             ControllerConfig::XuTso(_) => ControllerKind::XuTso,
+            ControllerConfig::GeneticFuzzyTuned(_) => ControllerKind::GeneticFuzzyTuned,
+            ControllerConfig::GeneticFuzzyTunedRay1(_) => ControllerKind::GeneticFuzzyTunedRay1,
         }
     }
 
@@ -233,7 +269,10 @@ impl ControllerConfig {
     /// kind drives the same rule base; `binary_grades` forces its flag on).
     pub fn fuzzy(&self) -> crate::fuzzy::FuzzyParams {
         match self {
-            ControllerConfig::GeneticFuzzy(p) | ControllerConfig::HeadingOnly(p) => p.fuzzy,
+            ControllerConfig::GeneticFuzzy(p)
+            | ControllerConfig::HeadingOnly(p)
+            | ControllerConfig::GeneticFuzzyTuned(p)
+            | ControllerConfig::GeneticFuzzyTunedRay1(p) => p.fuzzy,
             ControllerConfig::BinaryGrades(p) => crate::fuzzy::FuzzyParams {
                 binary_grades: true,
                 ..p.fuzzy
@@ -251,7 +290,9 @@ impl ControllerConfig {
         match self {
             ControllerConfig::GeneticFuzzy(p)
             | ControllerConfig::HeadingOnly(p)
-            | ControllerConfig::BinaryGrades(p) => serde_json::to_value(p),
+            | ControllerConfig::BinaryGrades(p)
+            | ControllerConfig::GeneticFuzzyTuned(p)
+            | ControllerConfig::GeneticFuzzyTunedRay1(p) => serde_json::to_value(p),
             ControllerConfig::PureFuzzy(p) => serde_json::to_value(p),
             ControllerConfig::ZhuYang(p)
             | ControllerConfig::Bug2(p)
@@ -275,7 +316,9 @@ impl ControllerConfig {
         match self {
             ControllerConfig::GeneticFuzzy(p)
             | ControllerConfig::HeadingOnly(p)
-            | ControllerConfig::BinaryGrades(p) => p.validate(&mut v),
+            | ControllerConfig::BinaryGrades(p)
+            | ControllerConfig::GeneticFuzzyTuned(p)
+            | ControllerConfig::GeneticFuzzyTunedRay1(p) => p.validate(&mut v),
             ControllerConfig::PureFuzzy(p) => p.fuzzy.validate(&mut v, "/fuzzy"),
             ControllerConfig::ZhuYang(p)
             | ControllerConfig::Bug2(p)
@@ -288,7 +331,9 @@ impl ControllerConfig {
     /// A fresh controller for one episode.
     pub fn instantiate(&self) -> Box<dyn Controller> {
         match self {
-            ControllerConfig::GeneticFuzzy(p) => Box::new(GeneticFuzzy::new(*p)),
+            ControllerConfig::GeneticFuzzy(p)
+            | ControllerConfig::GeneticFuzzyTuned(p)
+            | ControllerConfig::GeneticFuzzyTunedRay1(p) => Box::new(GeneticFuzzy::new(*p)),
             ControllerConfig::PureFuzzy(p) => Box::new(PureFuzzy::new(*p)),
             ControllerConfig::HeadingOnly(p) => {
                 let mut p = *p;

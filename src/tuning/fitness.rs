@@ -11,10 +11,16 @@
 //!   covered (`100·(1 − final/initial distance)`, at least 0), so that a GA
 //!   starting from a population of failures still has a gradient.
 //!
+//! With a [`NearContact`] penalty (off by default), every episode also loses
+//! `weight · max(0, 1 − min_clearance / clearance)`: nothing for a run that
+//! never came nearer than `clearance` to a wall, the whole `weight` for one
+//! that touched. `weight` is at most 400, so a success (≥ 100 − 400) still
+//! beats any failure (≤ −400).
+//!
 //! The fitness is the mean score over all episodes. It is a pure function of
 //! the genome: the scenarios, seeds and step limit are fixed up front.
 
-use super::genome::from_genome;
+use super::genome::{GeneSet, from_genome_of};
 use crate::ga::Fitness;
 use crate::nav::{GeneticFuzzy, NavigatorParams};
 use crate::scenario::Scenario;
@@ -44,6 +50,55 @@ pub fn episode_score(report: &EpisodeReport, initial_distance: f64) -> f64 {
     }
 }
 
+/// Largest [`NearContact::weight`]: a success must still beat any failure.
+pub const MAX_NEAR_CONTACT_WEIGHT: f64 = 400.0;
+/// Largest [`NearContact::clearance`], metres.
+pub const MAX_NEAR_CONTACT_CLEARANCE: f64 = 0.5;
+
+/// A penalty on near-contacts (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NearContact {
+    /// Clearance (body to nearest wall) below which the penalty starts, metres, in (0, 0.5].
+    #[schema(exclusive_minimum = 0.0, maximum = 0.5)]
+    pub clearance: f64,
+    /// The penalty of a run that touched, in [0, 400].
+    #[schema(minimum = 0.0, maximum = 400.0)]
+    pub weight: f64,
+}
+
+impl NearContact {
+    /// The penalty of an episode whose least clearance was `min_clearance`.
+    pub fn penalty(&self, min_clearance: f64) -> f64 {
+        let c = if min_clearance.is_finite() {
+            min_clearance.max(0.0)
+        } else {
+            self.clearance
+        };
+        self.weight * (1.0 - c / self.clearance).max(0.0)
+    }
+
+    /// Checks both bounds (pointers under `at`).
+    pub fn validate(&self, v: &mut crate::validation::Validator, at: &str) {
+        v.check(
+            self.clearance > 0.0 && self.clearance <= MAX_NEAR_CONTACT_CLEARANCE,
+            format!("{at}/clearance"),
+            format!(
+                "clearance must be in (0, {MAX_NEAR_CONTACT_CLEARANCE}] m, got {}",
+                self.clearance
+            ),
+        );
+        v.check(
+            (0.0..=MAX_NEAR_CONTACT_WEIGHT).contains(&self.weight),
+            format!("{at}/weight"),
+            format!(
+                "weight must be between 0 and {MAX_NEAR_CONTACT_WEIGHT}, got {}",
+                self.weight
+            ),
+        );
+    }
+}
+
 /// Navigation fitness over fixed scenarios and seeds.
 pub struct NavigationFitness {
     scenarios: Vec<Scenario>,
@@ -51,6 +106,8 @@ pub struct NavigationFitness {
     max_steps: u64,
     base: NavigatorParams,
     planner: crate::plan::PlannerSpec,
+    genes: GeneSet,
+    near_contact: Option<NearContact>,
     cancel: Option<std::sync::Arc<AtomicBool>>,
     /// Control cycles simulated by every evaluation so far (a count the
     /// caller may read; it does not affect any score).
@@ -72,6 +129,8 @@ impl NavigationFitness {
             max_steps,
             base,
             planner: crate::plan::PlannerSpec::None,
+            genes: GeneSet::Paper,
+            near_contact: None,
             cancel: None,
             steps: AtomicU64::new(0),
         }
@@ -80,6 +139,23 @@ impl NavigationFitness {
     /// Runs every episode under `planner` (default none).
     pub fn with_planner(mut self, planner: crate::plan::PlannerSpec) -> Self {
         self.planner = planner;
+        self
+    }
+
+    /// Reads genomes as the genes of `set` (default [`GeneSet::Paper`]).
+    pub fn with_genes(mut self, set: GeneSet) -> Self {
+        self.genes = set;
+        self
+    }
+
+    /// The gene set genomes are read with.
+    pub fn genes(&self) -> GeneSet {
+        self.genes
+    }
+
+    /// Adds a near-contact penalty to every episode's score (default none).
+    pub fn with_near_contact(mut self, near_contact: Option<NearContact>) -> Self {
+        self.near_contact = near_contact;
         self
     }
 
@@ -121,6 +197,9 @@ impl NavigationFitness {
                 self.steps
                     .fetch_add(report.metrics.steps, Ordering::Relaxed);
                 total += episode_score(&report, d0);
+                if let Some(nc) = &self.near_contact {
+                    total -= nc.penalty(report.metrics.min_clearance_m);
+                }
                 n += 1;
             }
         }
@@ -142,9 +221,68 @@ impl NavigationFitness {
 
 impl Fitness for NavigationFitness {
     fn evaluate(&self, genome: &[f64]) -> f64 {
-        match from_genome(genome, &self.base) {
+        match from_genome_of(genome, &self.base, self.genes) {
             Ok(p) => self.score_params(&p),
             Err(_) => f64::MIN, // unreachable: the GA keeps genes inside the bounds
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_near_contact_penalty_grows_from_nothing_at_the_clearance_to_the_weight_at_contact() {
+        let nc = NearContact {
+            clearance: 0.1,
+            weight: 200.0,
+        };
+        assert_eq!(nc.penalty(0.1), 0.0);
+        assert_eq!(nc.penalty(0.3), 0.0);
+        assert_eq!(nc.penalty(f64::INFINITY), 0.0);
+        assert_eq!(nc.penalty(0.0), 200.0);
+        assert!((nc.penalty(0.05) - 100.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn near_contact_bounds_are_enforced_with_pointers() {
+        let mut v = crate::validation::Validator::new();
+        NearContact {
+            clearance: 0.0,
+            weight: 401.0,
+        }
+        .validate(&mut v, "/near_contact");
+        let e = v.finish().unwrap_err();
+        let pointers: Vec<&str> = e.0.iter().map(|f| f.pointer.as_str()).collect();
+        assert_eq!(
+            pointers,
+            ["/near_contact/clearance", "/near_contact/weight"]
+        );
+    }
+
+    #[test]
+    fn a_penalised_fitness_is_the_plain_one_less_the_mean_penalty() {
+        let scenario = crate::builtin::builtin("u").unwrap().build().unwrap();
+        let params = NavigatorParams::default();
+        let plain = NavigationFitness::new(vec![scenario.clone()], vec![1], 15_000, params);
+        let nc = NearContact {
+            clearance: 0.2,
+            weight: 300.0,
+        };
+        let penalised = NavigationFitness::new(vec![scenario.clone()], vec![1], 15_000, params)
+            .with_near_contact(Some(nc));
+        let mut controller = GeneticFuzzy::new(params);
+        let report = crate::sim::run_planned_episode(
+            &scenario,
+            &mut controller,
+            &crate::plan::PlannerSpec::None,
+            1,
+            15_000,
+            &mut (),
+        );
+        let expected = plain.score_params(&params) - nc.penalty(report.metrics.min_clearance_m);
+        assert!(nc.penalty(report.metrics.min_clearance_m) > 0.0);
+        assert_eq!(penalised.score_params(&params), expected);
     }
 }

@@ -9,6 +9,12 @@
 //! (the paper's GA "set VN to 50 mm/s"), `obstacle_range` at its 0.30 m clip
 //! and `max_turn_rate` at 60°/s; the enums (leave rule, grades, tie-break)
 //! are not tuned.
+//!
+//! [`GeneSet::Extended`] (`"genes": "extended"`, off by default) adds two
+//! more genes after those 16: the sonar clip `obstacle_range`
+//! (0.30–0.80 m: the paper's clip up to where a post 0.5 m off the robot's
+//! swept disc is seen) and `max_turn_rate` (30–100°/s, the robot's own limit),
+//! the levers BARN's side-contact failures point at (docs/MAPS.md).
 
 use crate::geometry::deg;
 use crate::nav::NavigatorParams;
@@ -49,7 +55,83 @@ pub const GENES: [Gene; 16] = [
     gene("switching.min_episode_time", 0.0, 5.0),
 ];
 
-fn fields(p: &mut NavigatorParams) -> [&mut f64; 16] {
+/// The genes [`GeneSet::Extended`] adds after [`GENES`].
+pub const EXTRA_GENES: [Gene; 2] = [
+    gene("fuzzy.obstacle_range", 0.30, 0.80),
+    gene("fuzzy.max_turn_rate", deg(30.0), deg(100.0)),
+];
+
+/// [`GENES`] followed by [`EXTRA_GENES`].
+pub const EXTENDED_GENES: [Gene; 18] = {
+    let mut all = [GENES[0]; 18];
+    let mut i = 0;
+    while i < 18 {
+        all[i] = if i < 16 {
+            GENES[i]
+        } else {
+            EXTRA_GENES[i - 16]
+        };
+        i += 1;
+    }
+    all
+};
+
+/// Which fields a tuning run tunes.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    utoipa::ToSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum GeneSet {
+    /// The 16 genes of [`GENES`] (the default).
+    #[default]
+    Paper,
+    /// [`GENES`] and [`EXTRA_GENES`]: also the sonar clip and the turn-rate limit.
+    Extended,
+}
+
+impl GeneSet {
+    /// The genes, in genome order.
+    pub fn genes(self) -> &'static [Gene] {
+        match self {
+            Self::Paper => &GENES,
+            Self::Extended => &EXTENDED_GENES,
+        }
+    }
+
+    /// Whether this is the default set (left out of stored settings).
+    pub fn is_paper(&self) -> bool {
+        *self == Self::Paper
+    }
+
+    /// `"paper"` or `"extended"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Extended => "extended",
+        }
+    }
+}
+
+impl std::str::FromStr for GeneSet {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        match text {
+            "paper" => Ok(Self::Paper),
+            "extended" => Ok(Self::Extended),
+            other => Err(format!("unknown gene set {other:?}: paper or extended")),
+        }
+    }
+}
+
+fn fields(p: &mut NavigatorParams) -> [&mut f64; 18] {
     let (f, s) = (&mut p.fuzzy, &mut p.switching);
     [
         &mut f.proximity_floor,
@@ -68,16 +150,28 @@ fn fields(p: &mut NavigatorParams) -> [&mut f64; 16] {
         &mut s.bearing_close,
         &mut s.leave_tolerance,
         &mut s.min_episode_time,
+        &mut f.obstacle_range,
+        &mut f.max_turn_rate,
     ]
 }
 
 /// The genome of `params`. Rejects (does not clamp) a tuned field outside its
 /// gene's bounds; the pointer is the field's path (`/fuzzy/steer_side`).
 pub fn to_genome(params: &NavigatorParams) -> Result<Vec<f64>, ValidationErrors> {
+    to_genome_of(params, GeneSet::Paper)
+}
+
+/// [`to_genome`] over the genes of `set`.
+pub fn to_genome_of(params: &NavigatorParams, set: GeneSet) -> Result<Vec<f64>, ValidationErrors> {
+    let genes = set.genes();
     let mut p = *params;
-    let values: Vec<f64> = fields(&mut p).into_iter().map(|x| *x).collect();
+    let values: Vec<f64> = fields(&mut p)
+        .into_iter()
+        .take(genes.len())
+        .map(|x| *x)
+        .collect();
     let mut v = Validator::new();
-    for (g, x) in GENES.iter().zip(&values) {
+    for (g, x) in genes.iter().zip(&values) {
         v.in_range(
             *x,
             g.lo,
@@ -96,14 +190,24 @@ pub fn from_genome(
     genome: &[f64],
     base: &NavigatorParams,
 ) -> Result<NavigatorParams, ValidationErrors> {
-    if genome.len() != GENES.len() {
+    from_genome_of(genome, base, GeneSet::Paper)
+}
+
+/// [`from_genome`] over the genes of `set`.
+pub fn from_genome_of(
+    genome: &[f64],
+    base: &NavigatorParams,
+    set: GeneSet,
+) -> Result<NavigatorParams, ValidationErrors> {
+    let genes = set.genes();
+    if genome.len() != genes.len() {
         return Err(ValidationErrors::one(
             "",
-            format!("a genome has {} genes, got {}", GENES.len(), genome.len()),
+            format!("a genome has {} genes, got {}", genes.len(), genome.len()),
         ));
     }
     let mut v = Validator::new();
-    for (i, (g, x)) in GENES.iter().zip(genome).enumerate() {
+    for (i, (g, x)) in genes.iter().zip(genome).enumerate() {
         v.in_range(*x, g.lo, g.hi, &format!("/{i}"), g.name);
     }
     v.finish()?;
@@ -138,6 +242,36 @@ mod tests {
                 .collect();
             let p = from_genome(&g, &base).unwrap();
             assert_eq!(to_genome(&p).unwrap(), g);
+        }
+    }
+
+    #[test]
+    fn the_extended_set_adds_the_clip_and_the_turn_rate_after_the_sixteen() {
+        let p = NavigatorParams::default();
+        let g = to_genome_of(&p, GeneSet::Extended).unwrap();
+        assert_eq!(g.len(), 18);
+        assert_eq!(g[..16], to_genome(&p).unwrap()[..]);
+        assert_eq!(g[16], p.fuzzy.obstacle_range);
+        assert_eq!(g[17], p.fuzzy.max_turn_rate);
+        let names: Vec<&str> = EXTENDED_GENES.iter().map(|g| g.name).collect();
+        assert_eq!(names[16..], ["fuzzy.obstacle_range", "fuzzy.max_turn_rate"]);
+        let mut wide = g.clone();
+        wide[16] = 0.8;
+        wide[17] = deg(100.0);
+        let q = from_genome_of(&wide, &p, GeneSet::Extended).unwrap();
+        assert_eq!(
+            (q.fuzzy.obstacle_range, q.fuzzy.max_turn_rate),
+            (0.8, deg(100.0))
+        );
+        // A paper genome is refused by the extended set and vice versa.
+        assert!(from_genome_of(&g[..16], &p, GeneSet::Extended).is_err());
+        assert!(from_genome(&g, &p).is_err());
+        for corner in [0.0, 1.0] {
+            let c: Vec<f64> = EXTENDED_GENES
+                .iter()
+                .map(|g| g.lo + corner * (g.hi - g.lo))
+                .collect();
+            from_genome_of(&c, &p, GeneSet::Extended).unwrap();
         }
     }
 

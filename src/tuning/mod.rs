@@ -13,8 +13,10 @@ pub mod fitness;
 pub mod genome;
 mod tuner;
 
-pub use fitness::{NavigationFitness, episode_score};
-pub use genome::{GENES, from_genome, to_genome};
+pub use fitness::{NavigationFitness, NearContact, episode_score};
+pub use genome::{
+    EXTENDED_GENES, GENES, GeneSet, from_genome, from_genome_of, to_genome, to_genome_of,
+};
 pub use tuner::{Tuner, TunerPlan, TunerState};
 
 use crate::ga::{
@@ -147,6 +149,15 @@ pub struct TuningConfig {
     /// The planner every episode runs with (default none; `crate::plan`).
     #[serde(default, skip_serializing_if = "crate::plan::is_none")]
     pub planner: crate::plan::PlannerSpec,
+    /// Which fields are genes (default `paper`, the 16 of [`GENES`];
+    /// `extended` adds the sonar clip and the turn-rate limit). Left out
+    /// when it is the default, so older settings read and store as before.
+    #[serde(default, skip_serializing_if = "GeneSet::is_paper")]
+    pub genes: GeneSet,
+    /// A penalty on near-contacts in the fitness (default none; see
+    /// [`fitness`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub near_contact: Option<NearContact>,
 }
 
 fn default_population() -> usize {
@@ -173,6 +184,8 @@ impl Default for TuningConfig {
             max_steps: None,
             episode_seeds: None,
             planner: crate::plan::PlannerSpec::None,
+            genes: GeneSet::Paper,
+            near_contact: None,
         }
     }
 }
@@ -311,6 +324,9 @@ impl TuningConfig {
                 v.error(f.pointer, f.message);
             }
         }
+        if let Some(nc) = &self.near_contact {
+            nc.validate(&mut v, "/near_contact");
+        }
         let episodes = self.episodes(scenario_count);
         v.check(
             episodes <= MAX_EPISODES,
@@ -325,7 +341,7 @@ impl TuningConfig {
 
 /// A ready-to-run tuning: the optimiser and the fitness it maximises.
 pub struct Tuning {
-    /// The GA or CMA-ES over [`GENES`].
+    /// The GA or CMA-ES over the configured genes ([`GENES`] by default).
     pub tuner: Tuner,
     /// The fitness.
     pub fitness: NavigationFitness,
@@ -338,7 +354,12 @@ impl Tuning {
         config: &TuningConfig,
     ) -> Result<Tuning, ValidationErrors> {
         config.validate(scenarios.len())?;
-        let bounds: Vec<GeneBounds> = GENES.iter().map(|g| GeneBounds::new(g.lo, g.hi)).collect();
+        let bounds: Vec<GeneBounds> = config
+            .genes
+            .genes()
+            .iter()
+            .map(|g| GeneBounds::new(g.lo, g.hi))
+            .collect();
         let invalid = |e: GaError| ValidationErrors::one("", e.to_string());
         let tuner = match config.algorithm {
             Algorithm::Ga => Tuner::Ga(Ga::new(config.ga_config(), bounds).map_err(invalid)?),
@@ -352,7 +373,9 @@ impl Tuning {
             config.max_steps(),
             NavigatorParams::default(),
         )
-        .with_planner(config.planner);
+        .with_planner(config.planner)
+        .with_genes(config.genes)
+        .with_near_contact(config.near_contact);
         Ok(Tuning { tuner, fitness })
     }
 
@@ -361,8 +384,8 @@ impl Tuning {
     /// Either way a tuned controller never scores below the defaults on the
     /// training set.
     pub fn initial_state(&self) -> TunerState {
-        let defaults =
-            to_genome(self.fitness.base()).expect("the defaults lie inside the genes' bounds");
+        let defaults = to_genome_of(self.fitness.base(), self.fitness.genes())
+            .expect("the defaults lie inside the genes' bounds");
         match &self.tuner {
             Tuner::Ga(ga) => TunerState::Ga(
                 ga.initial_state_with(&[defaults])
@@ -378,6 +401,7 @@ impl Tuning {
 
     /// The navigator parameters of a genome.
     pub fn params(&self, genome: &[f64]) -> NavigatorParams {
-        from_genome(genome, self.fitness.base()).expect("GA genomes lie inside the bounds")
+        from_genome_of(genome, self.fitness.base(), self.fitness.genes())
+            .expect("GA genomes lie inside the bounds")
     }
 }

@@ -65,3 +65,55 @@ async fn a_controller_exports_as_an_fll_file_and_a_bad_format_names_the_paramete
     assert_problem(app.get("/v1/controllers/missing/export").await, 404).await;
     app.stop().await;
 }
+
+#[tokio::test]
+async fn the_tuned_controllers_are_listed_with_their_provenance_and_drive_episodes() {
+    let app = spawn_app().await;
+    let page = app.get_json("/v1/controllers?limit=100").await;
+    let items = page["items"].as_array().unwrap();
+    for id in ["genetic_fuzzy_tuned", "genetic_fuzzy_tuned_ray1"] {
+        let listed = items
+            .iter()
+            .find(|c| c["id"] == id)
+            .unwrap_or_else(|| panic!("{id} is not listed"));
+        assert_eq!(listed["kind"], id);
+        assert_eq!(listed["source"], "builtin");
+        assert_eq!(listed["provenance"]["recipe"], "scripts/tuned_recipe.sh");
+        assert!(listed["provenance"]["commit"].is_string());
+        let shipped = culdesac::tuned::get(id).unwrap();
+        assert_eq!(
+            listed["params"],
+            serde_json::to_value(shipped.params).unwrap()
+        );
+        assert_eq!(
+            app.get_json(&format!("/v1/controllers/{id}")).await,
+            *listed
+        );
+        // A built-in: not deletable.
+        let r = app
+            .client
+            .delete(app.url(&format!("/v1/controllers/{id}")))
+            .send()
+            .await
+            .unwrap();
+        assert_problem(r, 409).await;
+    }
+    // The plain kinds have no provenance field.
+    assert!(items[0].get("provenance").is_none());
+
+    // By kind and by id, the episode records the complete tuned parameters.
+    let tuned = culdesac::tuned::get("genetic_fuzzy_tuned").unwrap();
+    for body in [
+        serde_json::json!({"scenario_id": "u", "controller": {"kind": "genetic_fuzzy_tuned"}, "max_steps": 50}),
+        serde_json::json!({"scenario_id": "u", "controller_id": "genetic_fuzzy_tuned", "max_steps": 50}),
+    ] {
+        let id = app.submit_episode(body).await;
+        let episode = app.wait_finished(&format!("/v1/episodes/{id}")).await;
+        assert_eq!(episode["controller"]["kind"], "genetic_fuzzy_tuned");
+        assert_eq!(
+            episode["controller"]["params"],
+            serde_json::to_value(tuned.params).unwrap()
+        );
+    }
+    app.stop().await;
+}

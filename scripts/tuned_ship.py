@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Write or check a shipped tuned controller (data/tuned/ID.json).
+
+    python3 scripts/tuned_ship.py check TUNE_OUT SHIPPED
+    python3 scripts/tuned_ship.py ship DIR ID ROBOT_JSON TUNE_ARGS COMMIT
+
+`check`: the `params` and the `tuning` block of a `culdesac tune --out`
+file equal the shipped file's `params` and `provenance.tuning`, exactly
+(floats compared as parsed, i.e. bit for bit). A field the tune output has
+and the shipped file lacks is reported but allowed: a parameter added to the
+navigator after the recipe ran, at its default. Exit 1 on any difference.
+
+`ship`: writes data/tuned/ID.json from DIR/ID.tune.json and the
+DIR/ID.select.json and DIR/ID.validate.json tables of
+scripts/tuned_eval.py, with the provenance `GET /v1/controllers` shows.
+Used by scripts/tuned_recipe.sh.
+"""
+
+import json
+import sys
+
+
+def flat(d, at=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flat(v, f"{at}/{k}"))
+        else:
+            out[f"{at}/{k}"] = v
+    return out
+
+
+def check(tune_out: str, shipped_path: str) -> int:
+    tuned = json.load(open(tune_out))
+    shipped = json.load(open(shipped_path))
+    a, b = flat(tuned["params"]), flat(shipped["params"])
+    diffs = [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+    newer = [k for k, _, s in diffs if s is None and k in a]
+    diffs = [d for d in diffs if d[0] not in newer]
+    if tuned["tuning"] != shipped["provenance"]["tuning"]:
+        diffs.append(("provenance.tuning", tuned["tuning"], shipped["provenance"]["tuning"]))
+    if diffs:
+        print(f"{shipped_path}: DIFFERS from the recipe's result:", file=sys.stderr)
+        for k, x, y in diffs:
+            print(f"  {k}: recipe {x!r}, shipped {y!r}", file=sys.stderr)
+        return 1
+    extra = f" (newer fields, at their defaults: {', '.join(newer)})" if newer else ""
+    print(f"{shipped_path}: the recipe's result, bit for bit{extra}", file=sys.stderr)
+    return 0
+
+
+def ship(d: str, id: str, robot: str, args: str, commit: str) -> int:
+    tune = json.load(open(f"{d}/{id}.tune.json"))
+    provenance = {
+        "recipe": "scripts/tuned_recipe.sh",
+        "command": f"culdesac tune --scenarios train.json --robot-json '{robot}' {args}".strip(),
+        "commit": commit,
+        "robot": json.loads(robot),
+        "sets": "built by scripts/tuned_sets.py from the built-in worlds and the shared maps: "
+        "train.json to tune on; select_barn.json and select_traps.json to choose the options; "
+        "val_*.json to report (docs/TUNING.md, \"Tuned built-in controllers\")",
+        "tuning": tune["tuning"],
+        "selection": json.load(open(f"{d}/{id}.select.json")),
+        "validation": json.load(open(f"{d}/{id}.validate.json")),
+    }
+    out = {"id": id, "kind": tune["kind"], "params": tune["params"], "provenance": provenance}
+    with open(f"data/tuned/{id}.json", "w") as f:
+        json.dump(out, f, indent=2)
+        f.write("\n")
+    print(f"wrote data/tuned/{id}.json", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "check":
+        sys.exit(check(sys.argv[2], sys.argv[3]))
+    if len(sys.argv) == 7 and sys.argv[1] == "ship":
+        sys.exit(ship(*sys.argv[2:]))
+    sys.exit(__doc__)
