@@ -405,3 +405,55 @@ fn export_writes_a_kinds_defaults_or_a_controller_files_parameters_as_fll() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("genetic_fuzzy, pure_fuzzy"), "{err}");
 }
+
+#[test]
+fn tune_records_the_extended_genes_and_the_near_contact_penalty_and_resumes_only_with_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("opts.state.json");
+    let state = state.to_str().unwrap();
+    let options = [
+        "--genes",
+        "extended",
+        "--near-contact-clearance",
+        "0.05",
+        "--near-contact-weight",
+        "200",
+        "--state",
+        state,
+    ];
+    let file = tune(dir.path(), "opts.json", "1", &options);
+    assert_eq!(file["tuning"]["genes"], "extended");
+    assert_eq!(
+        file["tuning"]["near_contact"],
+        serde_json::json!({"clearance": 0.05, "weight": 200.0})
+    );
+    let clip = file["params"]["fuzzy"]["obstacle_range"].as_f64().unwrap();
+    assert!((0.30..=0.80).contains(&clip), "{clip}");
+    // Resuming without the options is refused, naming both.
+    let out = dir.path().join("other.json");
+    let mut args = tune_args(out.to_str().unwrap(), "2");
+    args.extend(["--resume", state]);
+    let result = culdesac(&args);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("genes: saved extended, given paper"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("near-contact penalty: saved Some"),
+        "{stderr}"
+    );
+    // A weight past 400 is refused before any run.
+    let mut args = tune_args(out.to_str().unwrap(), "1");
+    args.extend([
+        "--near-contact-clearance",
+        "0.05",
+        "--near-contact-weight",
+        "401",
+    ]);
+    let result = culdesac(&args);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_ne!(result.status.code(), Some(0));
+    assert!(stderr.contains("/near_contact/weight"), "{stderr}");
+}

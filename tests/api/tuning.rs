@@ -331,3 +331,46 @@ async fn bad_algorithm_settings_are_422_problems_pointing_at_the_field() {
     assert_eq!(job["config"]["population"], 12);
     app.stop().await;
 }
+
+#[tokio::test]
+async fn the_extended_genes_and_the_near_contact_penalty_are_options_validated_at_their_pointers() {
+    let app = spawn_app().await;
+    let mut request = small_tuning(3);
+    request["near_contact"] = json!({"clearance": 0.0, "weight": 500.0});
+    let body = assert_problem(app.post_json("/v1/tuning-jobs", &request).await, 422).await;
+    let pointers: Vec<&str> = body["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["pointer"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        pointers,
+        ["/near_contact/clearance", "/near_contact/weight"]
+    );
+    let mut request = small_tuning(3);
+    request["genes"] = json!("all");
+    let body = assert_problem(app.post_json("/v1/tuning-jobs", &request).await, 422).await;
+    assert_eq!(body["errors"][0]["pointer"], "/genes");
+
+    // Both on: the job completes, and its controller has the clip and the
+    // turn-rate limit inside the extended genes' bounds.
+    let mut request = small_tuning(3);
+    request["genes"] = json!("extended");
+    request["near_contact"] = json!({"clearance": 0.05, "weight": 200.0});
+    let id = submit(&app, &request).await;
+    let job = app.wait_finished(&format!("/v1/tuning-jobs/{id}")).await;
+    assert_eq!(job["status"], "completed", "{job}");
+    assert_eq!(job["result"]["best_genome"].as_array().unwrap().len(), 18);
+    let controller = app
+        .get_json(&format!(
+            "/v1/controllers/{}",
+            job["controller_id"].as_str().unwrap()
+        ))
+        .await;
+    let clip = controller["params"]["fuzzy"]["obstacle_range"]
+        .as_f64()
+        .unwrap();
+    assert!((0.30..=0.80).contains(&clip), "{clip}");
+    app.stop().await;
+}
