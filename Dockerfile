@@ -5,6 +5,7 @@ WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY migrations ./migrations
+COPY data ./data
 COPY openapi ./openapi
 COPY ui ./ui
 COPY benches ./benches
