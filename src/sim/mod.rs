@@ -20,18 +20,17 @@
 mod detect;
 mod record;
 mod sensing;
+mod stepper;
 
 pub use detect::{CycleDetector, StallDetector};
 pub(crate) use record::round6;
 pub use record::{Metrics, Outcome, Sample};
 pub use sensing::{Senses, standard_normal};
+pub use stepper::{StepResult, Stepper};
 
-use crate::geometry::{Pose, sin_cos, wrap_angle};
-use crate::nav::{Controller, Mode, Observation};
-use crate::plan::{Planner, PlannerSpec};
+use crate::nav::Controller;
+use crate::plan::PlannerSpec;
 use crate::scenario::Scenario;
-use rand_chacha::ChaCha8Rng;
-use rand_core::SeedableRng;
 use std::ops::ControlFlow;
 
 /// Default step limit (3000 s of simulated time at the default 0.1 s period).
@@ -113,7 +112,8 @@ pub fn run_episode<O: Observer + ?Sized>(
 /// `run_episode`; with a global planner, each cycle the planner sees the
 /// ranges and the pose first (marking echoes, replanning) and the
 /// controller's real target is its carrot, while the goal test stays on the
-/// true goal (`crate::plan`).
+/// true goal (`crate::plan`). The loop is a [`Stepper`] driven by the
+/// controller, the same stepper a session drives with external commands.
 pub fn run_planned_episode<O: Observer + ?Sized>(
     scenario: &Scenario,
     controller: &mut dyn Controller,
@@ -122,160 +122,27 @@ pub fn run_planned_episode<O: Observer + ?Sized>(
     max_steps: u64,
     observer: &mut O,
 ) -> EpisodeReport {
-    let mut planner = planner.global().map(|p| Planner::new(scenario, p));
-    let robot = &scenario.robot;
-    let world = &scenario.world;
-    let dt = robot.control_period;
-    let goal = scenario.goal;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut senses = Senses::new(robot, controller.sensing_range());
-    let mut pose = scenario.start;
-    let (mut v, mut omega) = (0.0_f64, 0.0_f64);
-    let mut m = Metrics {
-        min_clearance_m: f64::INFINITY,
-        ..Metrics::default()
-    };
-    let mut clearance_sum = 0.0;
-    let mut clearance = senses.clearance(world, pose.position());
-    let mut stall = StallDetector::new(pose.position(), 0.0);
-    // Distance to the goal from the current pose (updated after each move).
-    let mut goal_distance = (goal - pose.position()).norm();
-    let mut cycle = CycleDetector::new(goal_distance);
-    let mut last_mode = Mode::Real;
-    let mut collided = false;
-    let mut cycled = false;
-    let mut stalled = false;
-
-    let outcome = loop {
-        let t = m.steps as f64 * dt;
-        let ranges = if m.steps == 0 {
-            *senses.sense_all(world, pose, &mut rng)
-        } else {
-            *senses.sense(world, pose, &mut rng)
-        };
-        let planned = planner.as_mut().map(|p| p.step(t, pose, &ranges));
-        let decision = controller.decide(&Observation {
-            t,
-            dt,
-            pose,
-            goal: planned.as_ref().map_or(goal, |p| p.carrot),
-            ranges: &ranges,
-        });
-        let tel = decision.telemetry;
-        if tel.mode == Mode::Virtual && last_mode == Mode::Real {
-            m.virtual_episodes += 1;
-        }
-        last_mode = tel.mode;
-        m.max_abs_delta_rad = m.max_abs_delta_rad.max(tel.delta.abs());
-
-        let ended = if goal_distance <= scenario.goal_tolerance {
-            Some(Outcome::ReachedGoal)
-        } else if collided {
-            Some(Outcome::Collision)
-        } else if stalled {
-            Some(Outcome::Stall)
-        } else if cycled {
-            Some(Outcome::LimitCycle)
-        } else if m.steps >= max_steps {
-            Some(Outcome::Timeout)
-        } else {
-            None
-        };
-        if ended.is_none() {
-            // A planner aligning the robot with a new path turns it in place.
-            let (v_want, w_want) = match planned.as_ref().and_then(|p| p.turn) {
-                Some(off) => (0.0, off / ALIGN_TIME),
-                None => (decision.v, decision.omega),
-            };
-            let v_cmd = v_want.clamp(-robot.max_speed, robot.max_speed);
-            let w_cmd = w_want.clamp(-robot.max_turn_rate, robot.max_turn_rate);
-            let limit = if v_cmd.abs() > v.abs() {
-                robot.max_acceleration
-            } else {
-                robot.max_deceleration
-            };
-            v = approach(v, v_cmd, limit * dt);
-            omega = approach(omega, w_cmd, robot.max_angular_acceleration * dt);
-        } else {
-            v = 0.0;
-            omega = 0.0;
-        }
-        let sample = Sample {
-            t,
-            x: pose.x,
-            y: pose.y,
-            theta: pose.theta,
-            v,
-            omega,
-            ranges: ranges.map(|r| r.is_finite().then_some(r)),
-            grades: tel.grades,
-            mode: tel.mode,
-            sense: tel.sense,
-            delta: tel.delta,
-            turn_sum: tel.turn_sum,
-            target_angle: tel.target_angle,
-            steer: tel.steer,
-            clearance,
-            waypoint: planned.as_ref().map(|p| [p.carrot.x, p.carrot.y]),
-            planner: planned.as_ref().map(|p| p.state),
-            plan: planned.and_then(|p| p.event),
-        };
-        let flow = observer.on_sample(&sample);
-        if let Some(outcome) = ended {
-            m.final_goal_distance_m = goal_distance;
-            break Some(outcome);
+    let mut stepper = Stepper::new(
+        scenario,
+        controller.sensing_range(),
+        planner,
+        seed,
+        max_steps,
+    );
+    loop {
+        let decision = controller.decide(&stepper.observation());
+        let step = stepper.act(&decision);
+        let flow = observer.on_sample(&step.sample);
+        if step.outcome.is_some() {
+            break;
         }
         if flow.is_break() {
-            m.final_goal_distance_m = goal_distance;
-            break None;
+            stepper.stop();
+            break;
         }
-
-        // Move.
-        let (sin, cos) = sin_cos(pose.theta + 0.5 * omega * dt);
-        let next = Pose {
-            x: pose.x + v * dt * cos,
-            y: pose.y + v * dt * sin,
-            theta: wrap_angle(pose.theta + omega * dt),
-        };
-        let next_clearance = senses.clearance(world, next.position());
-        if next_clearance < 0.0 {
-            // The move is refused: the robot spends the cycle against the
-            // obstacle, and the next iteration ends the episode.
-            m.steps += 1;
-            collided = true;
-            continue;
-        }
-        let moved = (next.position() - pose.position()).norm();
-        m.steps += 1;
-        m.path_length_m += moved;
-        m.total_turn_rad += wrap_angle(next.theta - pose.theta).abs();
-        m.effort_m += (v.abs() + 0.5 * robot.wheel_track * omega.abs()) * dt;
-        if v.abs() < SLOW {
-            m.stall_time_s += dt;
-        }
-        pose = next;
-        clearance = next_clearance;
-        m.min_clearance_m = m.min_clearance_m.min(clearance);
-        clearance_sum += clearance;
-        let t_next = m.steps as f64 * dt;
-        goal_distance = (goal - pose.position()).norm();
-        stalled = stall.update(pose.position(), t_next);
-        cycled = cycle.update(pose.position(), pose.theta, goal_distance, moved);
-    };
-    m.time_s = m.steps as f64 * dt;
-    if m.steps > 0 {
-        m.mean_clearance_m = clearance_sum / m.steps as f64;
-    } else {
-        m.min_clearance_m = clearance;
-        m.mean_clearance_m = clearance;
+        stepper.advance();
     }
-    if let Some(p) = &planner {
-        m.replans = Some(p.replans());
-    }
-    EpisodeReport {
-        outcome,
-        metrics: m,
-    }
+    stepper.report()
 }
 
 impl EpisodeReport {
