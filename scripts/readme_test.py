@@ -43,6 +43,13 @@ UUID = r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}"
 EXPECTED = [
     ("field() {", [], [], []),
     (
+        '"name": "mine"',
+        [r'\{"observation":\{"step":1,"t":0\.1,"pose":\{', r'"outcome":null\}\}',
+         rf'"status":"ended","episode_id":"{UUID}"'],
+        [],
+        [],
+    ),
+    (
         '"scenario_id": "snail", "seed": 1',
         [rf'"id":"{UUID}"', r'"status":"(queued|running|completed)"'],
         [r"HTTP/1\.1 202 Accepted", rf"(?i)location: /v1/episodes/{UUID}"],

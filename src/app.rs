@@ -153,7 +153,16 @@ impl Service {
             .limits
             .retention
             .map(|keep| retention.clone().spawn(keep, shutdown.clone()));
+        let sessions = Arc::new(crate::sessions::Registry::new(
+            config.limits.sessions.clone(),
+        ));
+        let sweeper = tokio::spawn(crate::sessions::sweeper(
+            Arc::clone(&sessions),
+            store.clone(),
+            shutdown.clone(),
+        ));
         let state = AppState {
+            sessions,
             store: store.clone(),
             hub,
             limits: Arc::new(config.limits.clone()),
@@ -174,6 +183,8 @@ impl Service {
         let http = config.http.clone();
         let task = tokio::spawn(async move {
             serve(listener, app, &http, stop).await;
+            // Open sessions are stored (as cancelled) before the store closes.
+            let _ = sweeper.await;
             workers.join().await;
             if let Some(task) = retention_task {
                 let _ = task.await;
@@ -400,7 +411,8 @@ async fn serve_connection(
             }))
         }
     });
-    let connection = builder.serve_connection(io, service);
+    // With upgrades: a session's WebSocket (`api/sessions.rs`).
+    let connection = builder.serve_connection_with_upgrades(io, service);
     tokio::pin!(connection);
     let mut draining = false;
     loop {

@@ -192,6 +192,24 @@ fn aggregate(
     }
 }
 
+/// The rows of runs made elsewhere (stored episodes, built-in or external
+/// alike): one row per `(controller label, scenario label, scenario,
+/// reports)` cell, aggregated exactly as a comparison's cells are.
+pub fn table(cells: &[(String, String, &Scenario, Vec<EpisodeReport>)]) -> Vec<ComparisonRow> {
+    cells
+        .iter()
+        .map(|(controller, scenario_name, scenario, runs)| {
+            aggregate(
+                controller,
+                scenario_name,
+                scenario,
+                runs,
+                crate::shortest::shortest_path_length(scenario),
+            )
+        })
+        .collect()
+}
+
 /// The rows as Markdown: a per-controller summary, then one line per
 /// controller × scenario.
 pub fn markdown(rows: &[ComparisonRow]) -> String {

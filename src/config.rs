@@ -76,6 +76,49 @@ pub struct Limits {
     /// How long finished jobs (completed, failed, cancelled) are kept after
     /// they finished; `None` keeps them forever. See [`crate::retention`].
     pub retention: Option<Duration>,
+    /// Sessions (external controllers, `crate::sessions`).
+    pub sessions: SessionLimits,
+}
+
+/// The bounds of sessions (`/v1/sessions`, `crate::sessions`); see
+/// `docs/SESSIONS.md`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SessionLimits {
+    /// Open sessions in this process (beyond: 503 with `Retry-After`).
+    pub max_open: usize,
+    /// Open sessions of one principal (beyond: 429); keys sharing a name
+    /// share it. Not applied when the service runs open.
+    pub max_open_per_key: usize,
+    /// A session without a command for this long expires: it is stored as
+    /// a cancelled episode and its WebSocket is closed with 4001.
+    pub idle: Duration,
+    /// The largest `max_steps` a session may ask for.
+    pub max_steps: u64,
+    /// Commands in one batch (HTTP `steps` or a WebSocket batch message).
+    pub max_batch: usize,
+}
+
+/// Default cap on open sessions per process.
+pub const DEFAULT_MAX_SESSIONS: usize = 64;
+/// Default cap on open sessions per key.
+pub const DEFAULT_MAX_SESSIONS_PER_KEY: usize = 8;
+/// Default idle expiry of a session.
+pub const DEFAULT_SESSION_IDLE: Duration = Duration::from_secs(300);
+/// Default and largest step limit of a session.
+pub const MAX_SESSION_STEPS: u64 = 100_000;
+/// Commands per batch.
+pub const MAX_SESSION_BATCH: usize = 256;
+
+impl Default for SessionLimits {
+    fn default() -> Self {
+        SessionLimits {
+            max_open: DEFAULT_MAX_SESSIONS,
+            max_open_per_key: DEFAULT_MAX_SESSIONS_PER_KEY,
+            idle: DEFAULT_SESSION_IDLE,
+            max_steps: MAX_SESSION_STEPS,
+            max_batch: MAX_SESSION_BATCH,
+        }
+    }
 }
 
 /// The quotas of each principal and of the whole server. Every principal
@@ -206,6 +249,7 @@ impl Default for Limits {
             rate: RateLimits::default(),
             max_stored_samples: DEFAULT_MAX_STORED_SAMPLES,
             retention: None,
+            sessions: SessionLimits::default(),
         }
     }
 }

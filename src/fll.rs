@@ -353,6 +353,9 @@ fn outer_logic(kind: ControllerKind) -> &'static str {
         ControllerKind::XuTso => {
             "Xu and Tso's local sub-goals: target_angle points at a sub-goal placed when the robot is trapped"
         }
+        ControllerKind::External => {
+            "none: an external controller (a session) does not run this rule base"
+        }
     }
 }
 

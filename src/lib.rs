@@ -35,6 +35,7 @@ pub mod render;
 pub mod retention;
 pub mod robot;
 pub mod scenario;
+pub mod sessions;
 pub mod shortest;
 pub mod sim;
 pub mod store;

@@ -27,7 +27,8 @@ tuning jobs by default (503 with `Retry-After` beyond); tuning population 4–51
 1–1000, 1–32 scenarios, 1–8 episode seeds, `max_steps` 1–100 000, at most 2 000 000 \
 episodes per run; comparisons of 1–32 scenarios, 1–16 controllers and 1–16 seeds, at most \
 2000 runs, 16 queued or running by default; non-streaming requests time out after 60 s (503); \
-request bodies must arrive within 30 s by default (408).\n\n\
+request bodies must arrive within 30 s by default (408); sessions: 64 open per process \
+(503), 8 per key (429), `max_steps` 1–100 000, 300 s idle expiry, 1–256 commands per batch.\n\n\
 A key repeated in a JSON body is a 400 naming its pointer. Every problem carries `instance` (the \
 request path) and `request_id` (the `x-request-id` of the request). Ids are UUIDv7; list cursors are \
 opaque. Completed episodes, their trajectories and plots never change: they carry strong ETags and \
@@ -54,6 +55,7 @@ limits answer 429 with `RateLimit-Policy`, `RateLimit` and, when waiting helps, 
         (name = "tuning", description = "GA tuning of the genetic-fuzzy navigator"),
         (name = "controllers", description = "Built-in and tuned controllers"),
         (name = "comparisons", description = "Controllers × scenarios × seeds as one table"),
+        (name = "sessions", description = "Bring your own controller: drive the robot with your own commands over HTTP or a WebSocket (message schema: docs/SESSIONS.md); an ended session is stored as an episode"),
     )
 )]
 struct ApiDoc;

@@ -65,9 +65,14 @@ pub struct EpisodeRequest {
 pub struct EpisodeController {
     /// Its family.
     pub kind: String,
-    /// Complete parameters.
+    /// Complete parameters (for `external`: the session's `name` and
+    /// `sensing_range`).
     #[schema(value_type = Object)]
     pub params: serde_json::Value,
+    /// For `external` (an episode that ran as a session): the name its
+    /// client gave the controller. Absent for built-in controllers.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
 }
 
 /// An episode job.
@@ -149,6 +154,17 @@ pub(super) fn from_job(job: &JobRecord) -> Result<Episode, ApiError> {
         controller_id: payload.controller_id,
         controller: EpisodeController {
             kind: payload.controller.kind.as_str().to_owned(),
+            name: (payload.controller.kind == crate::nav::ControllerKind::External)
+                .then(|| {
+                    payload
+                        .controller
+                        .params
+                        .as_ref()
+                        .and_then(|p| p.get("name"))
+                        .and_then(|n| n.as_str())
+                        .map(str::to_owned)
+                })
+                .flatten(),
             params: payload.controller.params.unwrap_or_default(),
         },
         seed: payload.seed,

@@ -192,6 +192,11 @@ impl ApiError {
         Self::new(StatusCode::NOT_FOUND, "not-found", missing(entity, id))
     }
 
+    /// 404 with its own sentence.
+    pub fn not_found_detail(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::NOT_FOUND, "not-found", detail)
+    }
+
     /// 404 for an id a request body refers to, with its pointer.
     pub fn unknown_reference(entity: &str, id: &str, pointer: &str) -> Self {
         let mut e = Self::not_found(entity, id);
@@ -333,6 +338,18 @@ impl ApiError {
             ),
         );
         e.retry_after_secs = Some(retry_after_secs);
+        e
+    }
+
+    /// 503: this process holds its cap of open sessions.
+    pub fn sessions_full(cap: usize) -> Self {
+        crate::metrics::admission_refused("sessions_full");
+        let mut e = Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "sessions-full",
+            format!("this server holds its maximum of {cap} open sessions; end one or retry later"),
+        );
+        e.retry_after_secs = Some(5);
         e
     }
 

@@ -34,6 +34,8 @@
 //! | per key: stored bytes | 5 GiB (429); `--quota-stored-bytes`; server-wide `--server-stored-bytes` |
 //! | per key: `max_steps` of an episode, evaluations of a tuning job | 1 000 000 and 500 000 (429); `--quota-steps-per-episode`, `--quota-evaluations-per-job` |
 //! | requests per key / per client address | 50/s and 100/s, bursts of 100 (429); loopback exempt from the address limit; `--rate-limit-*` |
+//! | open sessions | 64 per process (503), 8 per key (429); `serve --max-sessions`, `--max-sessions-per-key` |
+//! | session | `max_steps` 1–100 000; idle expiry 300 s (`--session-idle-s`); 1–256 commands per batch; WebSocket messages ≤ 64 KiB |
 //! | finished jobs kept | forever by default; `Limits::retention`, `serve --retention-days` (1–36 500) deletes them that long after they finished |
 //!
 //! # Problems
@@ -72,6 +74,7 @@ mod pagination;
 mod rate;
 mod refine;
 mod scenarios;
+mod sessions;
 mod trajectory;
 mod tuning;
 mod ui;
@@ -130,6 +133,8 @@ pub struct AppState {
     /// Completed episodes' bodies in memory; whatever deletes an episode
     /// calls [`ReadCache::evict`] once the deletion committed.
     pub reads: Arc<ReadCache>,
+    /// The open sessions of this process (`crate::sessions`).
+    pub sessions: Arc<crate::sessions::Registry>,
 }
 
 /// A job's status on the wire.
@@ -171,7 +176,8 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .merge(trajectory::router())
         .merge(tuning::router())
         .merge(controllers::router())
-        .merge(comparisons::router());
+        .merge(comparisons::router())
+        .merge(sessions::router());
     declare_common_responses(routes.get_openapi_mut());
     routes
 }

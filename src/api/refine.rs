@@ -268,6 +268,12 @@ fn params_by_kind(doc: &mut Value, name: &str) {
         .iter()
         .flat_map(|(k, _)| k.iter().copied())
         .collect();
+    // `external` names the controller of a session's episode; no request
+    // may ask for it (`ControllerSpec::build` answers 422 pointing to
+    // /v1/sessions), so the request schemas do not offer it.
+    if let Some(Value::Array(kinds)) = doc.pointer_mut("/components/schemas/ControllerKind/enum") {
+        kinds.retain(|k| k != "external");
+    }
     let listed = doc
         .pointer("/components/schemas/ControllerKind/enum")
         .and_then(Value::as_array)

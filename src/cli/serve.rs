@@ -143,6 +143,24 @@ pub struct ServeArgs {
     #[arg(long, env = "CULDESAC_RETENTION_DAYS",
           value_parser = clap::value_parser!(u64).range(1..=36_500))]
     retention_days: Option<u64>,
+    /// Open sessions (external controllers over /v1/sessions) this process
+    /// holds, 1 to 100 000; beyond, creating one is 503.
+    #[arg(long, env = "CULDESAC_MAX_SESSIONS",
+          default_value_t = culdesac::config::DEFAULT_MAX_SESSIONS as u64,
+          value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    max_sessions: u64,
+    /// Open sessions of one key (keys sharing a name share them), 1 to
+    /// 100 000; beyond, creating one is 429.
+    #[arg(long, env = "CULDESAC_MAX_SESSIONS_PER_KEY",
+          default_value_t = culdesac::config::DEFAULT_MAX_SESSIONS_PER_KEY as u64,
+          value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    max_sessions_per_key: u64,
+    /// Seconds without a command after which a session expires (stored as a
+    /// cancelled episode), 1 to 86 400.
+    #[arg(long, env = "CULDESAC_SESSION_IDLE_S",
+          default_value_t = culdesac::config::DEFAULT_SESSION_IDLE.as_secs(),
+          value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    session_idle_s: u64,
 }
 
 fn parse_origin(origin: &str) -> Result<String, String> {
@@ -308,6 +326,12 @@ pub fn serve(args: ServeArgs) -> Result<ExitCode> {
             retention: args
                 .retention_days
                 .map(|days| Duration::from_secs(days * 24 * 3600)),
+            sessions: culdesac::config::SessionLimits {
+                max_open: args.max_sessions as usize,
+                max_open_per_key: args.max_sessions_per_key as usize,
+                idle: Duration::from_secs(args.session_idle_s),
+                ..culdesac::config::SessionLimits::default()
+            },
             ..defaults
         },
         http: HttpConfig {

@@ -101,7 +101,7 @@ pub fn stored_stride(max_steps: u64, cap: u64) -> u64 {
 /// latest plan when several were skipped — so a decimated trajectory still
 /// shows every path the robot followed from then on.
 #[derive(Debug)]
-struct Decimator {
+pub(crate) struct Decimator {
     every: u64,
     next: u64,
     unkept_last: Option<Sample>,
@@ -109,7 +109,7 @@ struct Decimator {
 }
 
 impl Decimator {
-    fn new(every: u64) -> Self {
+    pub(crate) fn new(every: u64) -> Self {
         Decimator {
             every: every.max(1),
             next: 0,
@@ -119,7 +119,7 @@ impl Decimator {
     }
 
     /// The sample to store for this cycle (the next one of the run), if any.
-    fn keep<'a>(&mut self, sample: &'a Sample) -> Option<Cow<'a, Sample>> {
+    pub(crate) fn keep<'a>(&mut self, sample: &'a Sample) -> Option<Cow<'a, Sample>> {
         let index = self.next;
         self.next += 1;
         if index.is_multiple_of(self.every) {
@@ -146,7 +146,7 @@ impl Decimator {
     }
 
     /// The run's last sample, if [`Decimator::keep`] did not store it.
-    fn take_unkept_last(&mut self) -> Option<Sample> {
+    pub(crate) fn take_unkept_last(&mut self) -> Option<Sample> {
         let last = self.unkept_last.take()?;
         Some(self.with_unkept_plan(Cow::Owned(last)).into_owned())
     }

@@ -31,6 +31,7 @@ mod tuning;
 pub use comparison::{
     ComparedController, ComparedScenario, ComparisonPayload, build as build_comparison,
 };
+pub(crate) use episode::Decimator;
 pub use episode::{CHUNK_SAMPLES, EpisodePayload, EpisodeResult, stored_stride};
 pub use hub::{Hub, POLL};
 pub use keeper::{LeaseKeeper, StopFlags, StopReason};

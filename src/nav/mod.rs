@@ -109,6 +109,10 @@ pub enum ControllerKind {
     Bug1,
     /// Xu & Tso's local target switching — a reconstruction.
     XuTso,
+    /// A controller outside the service, driving the robot over
+    /// `/v1/sessions` (its episodes are stored with this kind). Not runnable
+    /// as a built-in: [`ControllerSpec::build`] refuses it.
+    External,
 }
 
 impl ControllerKind {
@@ -128,12 +132,13 @@ impl ControllerKind {
             ControllerKind::Bug2 => "bug2",
             ControllerKind::Bug1 => "bug1",
             ControllerKind::XuTso => "xu_tso",
+            ControllerKind::External => "external",
         }
     }
 
-    /// Every kind, in the order comparisons show them (the service lists
-    /// each, with its defaults, as a built-in controller whose id is the
-    /// kind's name).
+    /// Every built-in kind, in the order comparisons show them (the service
+    /// lists each, with its defaults, as a built-in controller whose id is
+    /// the kind's name). [`ControllerKind::External`] is not among them.
     pub const ALL: [ControllerKind; 8] = [
         ControllerKind::GeneticFuzzy,
         ControllerKind::PureFuzzy,
@@ -208,6 +213,13 @@ impl ControllerSpec {
             ControllerKind::Bug2 => ControllerConfig::Bug2(parse(params)?),
             ControllerKind::Bug1 => ControllerConfig::Bug1(parse(params)?),
             ControllerKind::XuTso => ControllerConfig::XuTso(parse(params)?),
+            ControllerKind::External => {
+                return Err(ValidationErrors::one(
+                    "/kind",
+                    "an external controller is not run by the service: drive the robot \
+                     yourself over a session (POST /v1/sessions)",
+                ));
+            }
         };
         config.validate().map_err(|e| e.under("/params"))?;
         Ok(config)
@@ -340,6 +352,14 @@ mod tests {
             .build()
             .unwrap_err();
         assert_eq!(e.first().pointer, "/params/fuzzy/speed_high");
+    }
+
+    #[test]
+    fn an_external_controller_is_not_runnable_as_a_built_in() {
+        let e = spec(r#"{"kind":"external"}"#).build().unwrap_err();
+        assert_eq!(e.first().pointer, "/kind");
+        assert!(e.first().message.contains("/v1/sessions"), "{e}");
+        assert_eq!(ControllerKind::from_name("external"), None);
     }
 
     #[test]

@@ -239,6 +239,24 @@ impl<S: Borrow<Scenario>> Stepper<S> {
     /// a terminal state the sample records the robot stopped and the
     /// episode is over; otherwise call [`Stepper::advance`] next.
     pub fn act(&mut self, decision: &Decision) -> StepResult {
+        let ended = self.pending;
+        self.make_sample(decision, ended, ended.is_some())
+    }
+
+    /// Ends the episode without an outcome, at the current state, with a
+    /// final sample like a terminal state's (the robot stopped, `v = ω = 0`)
+    /// — a session deleted or expired, so its stored path ends where the
+    /// robot was left. `decision` supplies the telemetry.
+    pub fn stop_here(&mut self, decision: &Decision) -> Sample {
+        self.make_sample(decision, None, true).sample
+    }
+
+    fn make_sample(
+        &mut self,
+        decision: &Decision,
+        ended: Option<Outcome>,
+        last: bool,
+    ) -> StepResult {
         debug_assert!(self.finished.is_none(), "act on a finished episode");
         let robot = &self.scenario.borrow().robot;
         let dt = robot.control_period;
@@ -248,8 +266,7 @@ impl<S: Borrow<Scenario>> Stepper<S> {
         }
         self.last_mode = tel.mode;
         self.m.max_abs_delta_rad = self.m.max_abs_delta_rad.max(tel.delta.abs());
-        let ended = self.pending;
-        if ended.is_none() {
+        if !last {
             // A planner aligning the robot with a new path turns it in place.
             let (v_want, w_want) = match self.planned.as_ref().and_then(|p| p.turn) {
                 Some(off) => (0.0, off / ALIGN_TIME),
@@ -289,7 +306,7 @@ impl<S: Borrow<Scenario>> Stepper<S> {
             planner: planned.as_ref().map(|p| p.state),
             plan: planned.and_then(|p| p.event),
         };
-        if ended.is_some() {
+        if last {
             self.finished = Some(ended);
         }
         StepResult {

@@ -174,6 +174,7 @@ mod owners;
 mod page;
 mod retention;
 mod scenarios;
+mod sessions;
 mod stats;
 mod trajectories;
 
@@ -198,6 +199,7 @@ pub use owners::{Owner, Sees};
 pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};
 pub use retention::{MAX_DELETE_BYTES, timestamp_before};
 pub use scenarios::ScenarioRecord;
+pub use sessions::SessionEpisode;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 
 /// The embedded SQLite migrations (`migrations/sqlite/` at build time). They

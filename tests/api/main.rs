@@ -27,6 +27,7 @@ mod processes;
 mod restart;
 mod scenarios;
 mod servers;
+mod sessions;
 mod shutdown;
 mod storage;
 mod strict;

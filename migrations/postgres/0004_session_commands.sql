@@ -1,0 +1,15 @@
+-- culdesac storage schema for PostgreSQL, version 4 (the same as
+-- migrations/sqlite/0004): the commands of an episode that ran as a session
+-- (an external controller over /v1/sessions), so a stored session can be
+-- re-run (GET /v1/episodes/{id}/commands, src/sessions.rs).
+--
+-- * `commands` is the zstd frame of the little-endian IEEE bits of each
+--   command's (v, omega), in order: exact, so a replay is byte for byte.
+-- * Written once, in the transaction that stores the session's episode;
+--   goes with the episode (ON DELETE CASCADE).
+
+CREATE TABLE session_commands (
+    job_id         TEXT PRIMARY KEY NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+    command_count  BIGINT NOT NULL CHECK (command_count >= 0),
+    commands       BYTEA NOT NULL
+);

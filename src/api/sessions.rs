@@ -1,0 +1,1003 @@
+//! `/v1/sessions`: bring your own controller. A client opens a session on a
+//! scenario and a seed, then sends velocity commands and gets observations
+//! back, over plain HTTP (`step`, `steps`) or a WebSocket (`ws`); the
+//! session runs the same stepper, limits, noise and detectors as a built-in
+//! controller (`crate::sessions`), and when it ends it is stored as an
+//! episode. The message schema of the WebSocket is in `docs/SESSIONS.md`.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::AppState;
+use super::auth::Caller;
+use super::error::{ApiError, Json, Problem};
+use crate::robot::RobotSpec;
+use crate::scenario::ScenarioSpec;
+use crate::sessions::{
+    Batch, Command, Entry, Observation, OpenSession, Refusal, Session, SessionSetup,
+};
+use crate::sim::{DEFAULT_MAX_STEPS, Outcome};
+use crate::validation::{FieldError, ValidationErrors};
+
+/// The largest WebSocket message a client may send (a full batch of
+/// commands fits many times over); larger closes the socket with 1009.
+pub const MAX_WS_MESSAGE: usize = 64 * 1024;
+
+/// WebSocket close code: the session ended elsewhere (deleted, expired, or
+/// stored by another request) or was not open.
+pub const CLOSE_ENDED: u16 = 4000;
+/// WebSocket close code: no message for the idle period; the session expired.
+pub const CLOSE_IDLE: u16 = 4001;
+/// WebSocket close code: storing the session failed (a server error).
+pub const CLOSE_STORE_FAILED: u16 = 4500;
+
+/// A request to open a session. Give `scenario` or `scenario_id`.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"scenario_id": "u", "seed": 1, "name": "my-wall-follower"}))]
+pub struct SessionRequest {
+    /// An inline scenario object.
+    #[serde(default)]
+    pub scenario: Option<ScenarioSpec>,
+    /// A stored scenario's id or a built-in's name (e.g. `u`).
+    #[serde(default)]
+    #[schema(min_length = 1, max_length = 200)]
+    pub scenario_id: Option<String>,
+    /// Robot overrides; given, they replace the scenario's own `robot`.
+    #[serde(default)]
+    pub robot: Option<RobotSpec>,
+    /// Seed of the sensor noise (default 0).
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// Step limit, 1 to 100 000 (default 30 000); reaching it ends the
+    /// episode in `timeout`.
+    #[serde(default)]
+    #[schema(minimum = 1, maximum = 100_000)]
+    pub max_steps: Option<u64>,
+    /// The sonars' clip, metres: ranges beyond it read as no echo (`null`).
+    /// Above the robot's `min_range` and at most its `max_range` (the
+    /// default: all the sonars see, 5 m on the P3-DX).
+    #[serde(default)]
+    pub sensing_range: Option<f64>,
+    /// Your controller's name, recorded in the episode's controller (1–64
+    /// characters of `A–Z a–z 0–9 _ . -`; default `external`).
+    #[serde(default)]
+    #[schema(min_length = 1, max_length = 64, pattern = "^[A-Za-z0-9_.-]{1,64}$")]
+    pub name: Option<String>,
+}
+
+/// Where a session is in its life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionStatus {
+    /// Taking commands.
+    Open,
+    /// Over and stored as the episode `episode_id`.
+    Ended,
+}
+
+/// A session.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct SessionView {
+    /// Its id.
+    pub id: String,
+    /// Open or ended.
+    pub status: SessionStatus,
+    /// The stored episode, once ended.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub episode_id: Option<String>,
+    /// How it ended, once ended with an outcome.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outcome: Option<Outcome>,
+    /// The controller's name (open sessions).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The scenario's id, when named by id (open sessions).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scenario_id: Option<String>,
+    /// Noise seed (open sessions).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Step limit (open sessions).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<u64>,
+    /// The sonar clip, metres (open sessions).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sensing_range: Option<f64>,
+    /// Commands taken so far (open sessions).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub commands: Option<u64>,
+    /// The current observation (open sessions, and the answer that opened one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub observation: Option<Observation>,
+    /// Seconds without a command after which the session expires.
+    pub idle_timeout_s: u64,
+    /// The most commands in one batch.
+    pub max_batch: u64,
+    /// The session's WebSocket (`GET`, then see `docs/SESSIONS.md`).
+    pub websocket: String,
+}
+
+/// The answer to one command.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StepAnswer {
+    /// The observation after the command's control cycle.
+    pub observation: Observation,
+    /// The stored episode, when this cycle ended the session.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub episode_id: Option<String>,
+}
+
+/// The answer to a batch.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct BatchAnswer {
+    /// One observation per command run; fewer than the commands when the
+    /// episode ended (the last one then carries the outcome).
+    pub observations: Vec<Observation>,
+    /// The stored episode, when the batch ended the session.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub episode_id: Option<String>,
+}
+
+/// The recorded commands of an episode that ran as a session, in the shape
+/// of a batch body.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RecordedCommands {
+    /// Every command the session took, in order (numbers exactly as sent).
+    pub commands: Vec<Command>,
+}
+
+pub(super) fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(create_session))
+        .routes(routes!(get_session, delete_session))
+        .routes(routes!(step_session))
+        .routes(routes!(batch_session))
+        .routes(routes!(session_ws))
+        .routes(routes!(episode_commands))
+        .routes(routes!(episode_table))
+}
+
+fn invalid(pointer: &str, message: impl Into<String>) -> ApiError {
+    ApiError::invalid(ValidationErrors(vec![FieldError {
+        pointer: pointer.to_owned(),
+        message: message.into(),
+    }]))
+}
+
+fn view_open(state: &AppState, session: &Session) -> SessionView {
+    let setup = session.setup();
+    let limits = state.sessions.limits();
+    SessionView {
+        id: session.id.clone(),
+        status: SessionStatus::Open,
+        episode_id: None,
+        outcome: None,
+        name: Some(setup.name.clone()),
+        scenario_id: setup.scenario_id.clone(),
+        seed: Some(setup.seed),
+        max_steps: Some(setup.max_steps),
+        sensing_range: Some(setup.sensing_range),
+        commands: Some(session.commands() as u64),
+        observation: Some(session.observation()),
+        idle_timeout_s: limits.idle.as_secs(),
+        max_batch: limits.max_batch as u64,
+        websocket: format!("/v1/sessions/{}/ws", session.id),
+    }
+}
+
+fn view_ended(
+    state: &AppState,
+    id: &str,
+    episode_id: String,
+    outcome: Option<Outcome>,
+) -> SessionView {
+    let limits = state.sessions.limits();
+    SessionView {
+        id: id.to_owned(),
+        status: SessionStatus::Ended,
+        episode_id: Some(episode_id),
+        outcome,
+        name: None,
+        scenario_id: None,
+        seed: None,
+        max_steps: None,
+        sensing_range: None,
+        commands: None,
+        observation: None,
+        idle_timeout_s: limits.idle.as_secs(),
+        max_batch: limits.max_batch as u64,
+        websocket: format!("/v1/sessions/{id}/ws"),
+    }
+}
+
+fn ended_conflict(id: &str, episode_id: &str, outcome: Option<Outcome>) -> ApiError {
+    let how = outcome.map_or("without an outcome".to_owned(), |o| {
+        format!("in {}", o.as_str())
+    });
+    ApiError::conflict(format!(
+        "session {id} has ended {how}; it is stored as episode {episode_id} (/v1/episodes/{episode_id})"
+    ))
+}
+
+/// The entry `caller` may see (404 for any other).
+fn entry_of(state: &AppState, caller: &Caller, id: &str) -> Result<Entry, ApiError> {
+    match state.sessions.get(id) {
+        Some(Entry::Open(o)) if caller.may_see(&o.owner) => Ok(Entry::Open(o)),
+        Some(e @ Entry::Ended { .. }) if matches!(&e, Entry::Ended { owner, .. } if caller.may_see(owner)) => {
+            Ok(e)
+        }
+        _ => Err(ApiError::not_found("session", id)),
+    }
+}
+
+/// The open session `caller` may use: 404 unknown, 409 ended.
+fn open_of(state: &AppState, caller: &Caller, id: &str) -> Result<Arc<OpenSession>, ApiError> {
+    match entry_of(state, caller, id)? {
+        Entry::Open(o) => Ok(o),
+        Entry::Ended {
+            episode_id,
+            outcome,
+            ..
+        } => Err(ended_conflict(id, &episode_id, outcome)),
+    }
+}
+
+/// Open a session.
+///
+/// Answers 201 with the session and its first observation. Limits:
+/// `max_steps` 1–100 000; open sessions per process 64 by default
+/// (`serve --max-sessions`, beyond: 503 with `Retry-After`) and per key 8
+/// (`--max-sessions-per-key`, beyond: 429); a session without a command
+/// for 300 s (`--session-idle-s`) expires and is stored as a cancelled
+/// episode. A session lives in the memory of the API process that created
+/// it.
+#[utoipa::path(
+    post, path = "/v1/sessions", tag = "sessions",
+    request_body = SessionRequest,
+    responses(
+        (status = 201, description = "Opened (or, when the start is already terminal, opened and ended)", body = SessionView,
+            headers(("Location" = String, description = "The session's URL"))),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "Unknown scenario_id", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over 8 MiB", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid request, scenario or robot", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "This process holds its cap of open sessions; see Retry-After", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn create_session(
+    State(state): State<AppState>,
+    caller: Caller,
+    Json(request): Json<SessionRequest>,
+) -> Result<Response, ApiError> {
+    let limits = state.sessions.limits().clone();
+    if request.scenario.is_some() && request.scenario_id.is_some() {
+        return Err(invalid(
+            "/scenario_id",
+            "give either scenario or scenario_id, not both",
+        ));
+    }
+    let max_steps = request
+        .max_steps
+        .unwrap_or(DEFAULT_MAX_STEPS.min(limits.max_steps));
+    if !(1..=limits.max_steps).contains(&max_steps) {
+        return Err(invalid(
+            "/max_steps",
+            format!(
+                "max_steps must be between 1 and {}, got {max_steps}",
+                limits.max_steps
+            ),
+        ));
+    }
+    let per_episode = state.limits.quotas.steps_per_episode;
+    if caller.quotas(&state.limits).is_some() && max_steps > per_episode {
+        return Err(super::job_views::quota_error(
+            "steps_per_episode",
+            per_episode,
+            0,
+            None,
+            format!(
+                "this key may ask for at most {per_episode} steps per episode; lower max_steps"
+            ),
+        ));
+    }
+    let name = request.name.unwrap_or_else(|| "external".to_owned());
+    if name.is_empty()
+        || name.len() > 64
+        || !name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"_.-".contains(&b))
+    {
+        return Err(invalid(
+            "/name",
+            "name must be 1 to 64 characters of A-Z a-z 0-9 _ . -",
+        ));
+    }
+    let mut spec = match (request.scenario, &request.scenario_id) {
+        (Some(spec), _) => spec,
+        (None, Some(id)) => {
+            super::scenarios::find(&state.store, &caller, id)
+                .await?
+                .ok_or_else(|| ApiError::unknown_reference("scenario", id, "/scenario_id"))?
+                .spec
+        }
+        (None, None) => {
+            return Err(invalid(
+                "/scenario",
+                "give a scenario object or a scenario_id",
+            ));
+        }
+    };
+    let robot_given = request.robot.is_some();
+    if let Some(robot) = request.robot {
+        spec.robot = Some(robot);
+    }
+    let scenario = spec.build().map_err(|e| {
+        // Robot problems point at the request's own `robot` when it gave one.
+        let mut errors = e.under("/scenario");
+        if robot_given {
+            for f in &mut errors.0 {
+                if let Some(rest) = f.pointer.strip_prefix("/scenario/robot") {
+                    f.pointer = format!("/robot{rest}");
+                }
+            }
+        }
+        ApiError::invalid(errors)
+    })?;
+    let robot = &scenario.robot;
+    let sensing_range = request.sensing_range.unwrap_or(robot.max_range);
+    if !(sensing_range.is_finite()
+        && sensing_range > robot.min_range
+        && sensing_range <= robot.max_range)
+    {
+        return Err(invalid(
+            "/sensing_range",
+            format!(
+                "sensing_range must be above the robot's min_range ({} m) and at most its max_range ({} m), got {sensing_range}",
+                robot.min_range, robot.max_range
+            ),
+        ));
+    }
+    super::scenarios::check_storage(&state, &caller).await?;
+    let setup = SessionSetup {
+        spec,
+        scenario_id: request.scenario_id,
+        name,
+        seed: request.seed.unwrap_or(0),
+        max_steps,
+        sensing_range,
+        stored_every: crate::jobs::stored_stride(max_steps, state.limits.max_stored_samples),
+    };
+    let id = uuid::Uuid::new_v4().to_string();
+    let session = Session::new(id.clone(), caller.owner.clone(), setup, scenario);
+    let entry = state
+        .sessions
+        .open(session, caller.quotas(&state.limits).is_some())
+        .map_err(|refusal| match refusal {
+            Refusal::Full(cap) => ApiError::sessions_full(cap),
+            Refusal::PerKey(cap) => super::job_views::quota_error(
+                "open_sessions",
+                cap as u64,
+                0,
+                None,
+                format!("this key holds its maximum of {cap} open sessions; end one first"),
+            ),
+        })?;
+    let mut session = entry.session.lock().await;
+    let mut view = view_open(&state, &session);
+    if session.is_over() {
+        // Terminal at the start (e.g. already at the goal): stored at once.
+        if let Some((episode_id, outcome)) = end_session(&state, &entry, &mut session, None).await?
+        {
+            let observation = view.observation.take();
+            view = view_ended(&state, &id, episode_id, outcome);
+            view.observation = observation;
+        }
+    }
+    drop(session);
+    tracing::info!(session_id = %id, "session opened");
+    let headers = super::episodes::location(&format!("/v1/sessions/{id}"))?;
+    Ok((StatusCode::CREATED, headers, Json(view)).into_response())
+}
+
+async fn end_session(
+    state: &AppState,
+    entry: &OpenSession,
+    session: &mut Session,
+    why: Option<&str>,
+) -> Result<Option<(String, Option<Outcome>)>, ApiError> {
+    Ok(crate::sessions::end(&state.sessions, &state.store, entry, session, why).await?)
+}
+
+/// One session: an open one with its current observation, or an ended
+/// one with its episode (kept for the idle period after it ended).
+#[utoipa::path(
+    get, path = "/v1/sessions/{id}", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses(
+        (status = 200, description = "The session", body = SessionView),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn get_session(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<SessionView>, ApiError> {
+    match entry_of(&state, &caller, &id)? {
+        Entry::Open(o) => {
+            let session = o.session.lock().await;
+            Ok(Json(view_open(&state, &session)))
+        }
+        Entry::Ended {
+            episode_id,
+            outcome,
+            ..
+        } => Ok(Json(view_ended(&state, &id, episode_id, outcome))),
+    }
+}
+
+/// End a session now: it is stored as a cancelled episode (with the
+/// trajectory and commands so far). An ended session answers with its
+/// episode, as before.
+#[utoipa::path(
+    delete, path = "/v1/sessions/{id}", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses(
+        (status = 200, description = "Ended; the view names the episode", body = SessionView),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn delete_session(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<SessionView>, ApiError> {
+    if let Entry::Open(o) = entry_of(&state, &caller, &id)? {
+        let mut session = o.session.lock().await;
+        end_session(
+            &state,
+            &o,
+            &mut session,
+            Some("the client deleted the session"),
+        )
+        .await?;
+    }
+    match entry_of(&state, &caller, &id)? {
+        Entry::Ended {
+            episode_id,
+            outcome,
+            ..
+        } => Ok(Json(view_ended(&state, &id, episode_id, outcome))),
+        Entry::Open(_) => Err(ApiError::internal("a deleted session is still open")),
+    }
+}
+
+/// Runs commands on an open session: at most one batch, stopping at the
+/// episode's end (which stores it). Shared by HTTP and the WebSocket.
+async fn run(
+    state: &AppState,
+    entry: &OpenSession,
+    id: &str,
+    commands: &[Command],
+) -> Result<(Vec<Observation>, Option<String>), ApiError> {
+    let mut session = entry.session.lock().await;
+    if !matches!(state.sessions.get(id), Some(Entry::Open(_))) || session.is_over() {
+        drop(session);
+        return Err(match state.sessions.get(id) {
+            Some(Entry::Ended {
+                episode_id,
+                outcome,
+                ..
+            }) => ended_conflict(id, &episode_id, outcome),
+            _ => ApiError::not_found("session", id),
+        });
+    }
+    entry.touch();
+    let mut observations = Vec::with_capacity(commands.len());
+    for command in commands {
+        observations.push(session.step(*command));
+        if session.is_over() {
+            break;
+        }
+    }
+    let episode_id = if session.is_over() {
+        end_session(state, entry, &mut session, None)
+            .await?
+            .map(|(episode_id, _)| episode_id)
+    } else {
+        None
+    };
+    entry.touch();
+    Ok((observations, episode_id))
+}
+
+/// Send one command: one control cycle, and the observation after it.
+///
+/// The command passes the robot's limits like a built-in controller's
+/// (clamped to the speed and turn-rate limits, then to the accelerations);
+/// non-finite numbers are 422. When the cycle ends the episode, the
+/// observation carries the `outcome` and the answer names the stored
+/// episode. Subject to the request-rate limit (the WebSocket is not).
+#[utoipa::path(
+    post, path = "/v1/sessions/{id}/step", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    request_body = Command,
+    responses(
+        (status = 200, description = "The next observation", body = StepAnswer),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The session has ended; the detail names its episode", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over 8 MiB", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "A non-finite number", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn step_session(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    Json(command): Json<Command>,
+) -> Result<Json<StepAnswer>, ApiError> {
+    let entry = open_of(&state, &caller, &id)?;
+    command.validate("").map_err(ApiError::invalid)?;
+    let (mut observations, episode_id) = run(&state, &entry, &id, &[command]).await?;
+    let observation = observations
+        .pop()
+        .ok_or_else(|| ApiError::internal("a command made no observation"))?;
+    Ok(Json(StepAnswer {
+        observation,
+        episode_id,
+    }))
+}
+
+/// Send a batch of 1–256 commands, run in order; the answer holds one
+/// observation per command run (fewer when the episode ended).
+#[utoipa::path(
+    post, path = "/v1/sessions/{id}/steps", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    request_body = Batch,
+    responses(
+        (status = 200, description = "The observations", body = BatchAnswer),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The session has ended; the detail names its episode", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over 8 MiB", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "An empty or too long batch, or a non-finite number", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn batch_session(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    Json(batch): Json<Batch>,
+) -> Result<Json<BatchAnswer>, ApiError> {
+    let entry = open_of(&state, &caller, &id)?;
+    batch
+        .validate(state.sessions.limits().max_batch)
+        .map_err(ApiError::invalid)?;
+    let (observations, episode_id) = run(&state, &entry, &id, &batch.commands).await?;
+    Ok(Json(BatchAnswer {
+        observations,
+        episode_id,
+    }))
+}
+
+/// The recorded commands of an episode that ran as a session, as a batch
+/// body: open a session with the episode's scenario
+/// (`GET /v1/episodes/{id}/scenario`), seed, `max_steps` and
+/// `controller.params.sensing_range`, send these commands (in batches of at
+/// most 256) and the observations and the stored trajectory are the
+/// original's, byte for byte. 404 for an episode of a built-in controller.
+#[utoipa::path(
+    get, path = "/v1/episodes/{id}/commands", tag = "episodes",
+    params(("id" = String, Path, description = "Episode id")),
+    responses(
+        (status = 200, description = "The commands", body = RecordedCommands),
+        (status = 404, description = "No such episode, or one that did not run as a session", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn episode_commands(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> Result<Json<RecordedCommands>, ApiError> {
+    super::episodes::find_job(&state, &caller, &id).await?;
+    let (count, bytes) = state.store.session_commands(&id).await?.ok_or_else(|| {
+        ApiError::not_found_detail(format!(
+            "episode {id} ran a built-in controller; only a session's episode has recorded commands"
+        ))
+    })?;
+    let commands = crate::sessions::decode_commands(&bytes, count)
+        .ok_or_else(|| ApiError::internal(format!("episode {id}: unreadable commands")))?;
+    Ok(Json(RecordedCommands { commands }))
+}
+
+/// The session's WebSocket: JSON text messages in lock step, one answer per
+/// message (`docs/SESSIONS.md` has the schema). A client message is a
+/// command `{"v", "omega"}` or a batch `{"commands": [...]}`; the answer is
+/// `{"observation", "episode_id"?}`, `{"observations", "episode_id"?}` or
+/// `{"error": problem}` (the session stays usable after an error). Close
+/// codes: 1000 the episode ended (the reason names the episode), 1001 the
+/// server is stopping, 1003 a binary frame, 1009 a message over 64 KiB,
+/// 4000 the session ended elsewhere, 4001 no message for the idle period
+/// (the session expired), 4500 storing the episode failed. One WebSocket
+/// per session at a time (409).
+#[utoipa::path(
+    get, path = "/v1/sessions/{id}/ws", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses(
+        (status = 101, description = "Switching to the WebSocket protocol (see docs/SESSIONS.md for the messages)"),
+        (status = 400, description = "Not a WebSocket upgrade request", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The session has ended, or another WebSocket is attached", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn session_ws(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    upgrade: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+) -> Result<Response, ApiError> {
+    let entry = open_of(&state, &caller, &id)?;
+    let upgrade = upgrade.map_err(|e| {
+        ApiError::bad_request(format!(
+            "GET /v1/sessions/{{id}}/ws needs a WebSocket upgrade: {e}"
+        ))
+    })?;
+    if entry.attached.swap(true, Ordering::AcqRel) {
+        return Err(ApiError::conflict(format!(
+            "session {id} already has a WebSocket attached; close it first"
+        )));
+    }
+    let guard = Attached(Arc::clone(&entry));
+    Ok(upgrade
+        .max_message_size(MAX_WS_MESSAGE)
+        .on_upgrade(move |socket| async move {
+            serve_socket(state, id, guard, socket).await;
+        }))
+}
+
+/// Detaches the WebSocket when dropped.
+struct Attached(Arc<OpenSession>);
+
+impl Drop for Attached {
+    fn drop(&mut self) {
+        self.0.attached.store(false, Ordering::Release);
+    }
+}
+
+/// A WebSocket error message: `{"error": problem}`.
+#[derive(Serialize)]
+struct ErrorMessage {
+    error: Problem,
+}
+
+fn error_message(error: &ApiError, instance: &str) -> String {
+    let mut problem = error.problem();
+    problem.instance = Some(instance.to_owned());
+    serde_json::to_string(&ErrorMessage { error: problem }).unwrap_or_default()
+}
+
+async fn close(socket: &mut WebSocket, code: u16, reason: String) {
+    // A reason is at most 123 bytes.
+    let mut reason = reason;
+    while reason.len() > 123 {
+        reason.pop();
+    }
+    let _ = socket
+        .send(Message::Close(Some(CloseFrame {
+            code,
+            reason: reason.into(),
+        })))
+        .await;
+}
+
+/// What one client message was.
+enum Request {
+    One(Command),
+    Many(Batch),
+}
+
+fn parse_message(text: &str, max_batch: usize) -> Result<Request, ApiError> {
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| ApiError::bad_request(format!("the message is not JSON: {e}")))?;
+    if value.get("commands").is_some() {
+        let batch: Batch = crate::validation::from_json_value(value).map_err(ApiError::invalid)?;
+        batch.validate(max_batch).map_err(ApiError::invalid)?;
+        Ok(Request::Many(batch))
+    } else {
+        let command: Command =
+            crate::validation::from_json_value(value).map_err(ApiError::invalid)?;
+        command.validate("").map_err(ApiError::invalid)?;
+        Ok(Request::One(command))
+    }
+}
+
+async fn serve_socket(state: AppState, id: String, attached: Attached, mut socket: WebSocket) {
+    let entry = Arc::clone(&attached.0);
+    let limits = state.sessions.limits().clone();
+    let instance = format!("/v1/sessions/{id}/ws");
+    loop {
+        let received = tokio::select! {
+            r = tokio::time::timeout(limits.idle, socket.recv()) => r,
+            () = state.shutdown.cancelled() => {
+                close(&mut socket, 1001, "the server is stopping".into()).await;
+                break;
+            }
+        };
+        let text = match received {
+            Err(_idle) => {
+                let why = format!(
+                    "the session expired: no command for {} s",
+                    limits.idle.as_secs_f64()
+                );
+                let stored = {
+                    let mut session = entry.session.lock().await;
+                    crate::sessions::end(
+                        &state.sessions,
+                        &state.store,
+                        &entry,
+                        &mut session,
+                        Some(&why),
+                    )
+                    .await
+                };
+                let reason = match (stored, state.sessions.get(&id)) {
+                    (_, Some(Entry::Ended { episode_id, .. })) => {
+                        format!("idle; expired as episode {episode_id}")
+                    }
+                    _ => "idle; the session expired".to_owned(),
+                };
+                close(&mut socket, CLOSE_IDLE, reason).await;
+                break;
+            }
+            Ok(None | Some(Err(_))) => break,
+            Ok(Some(Ok(Message::Text(text)))) => text,
+            Ok(Some(Ok(Message::Binary(_)))) => {
+                let e = ApiError::bad_request("binary messages are not understood; send JSON text");
+                let _ = socket
+                    .send(Message::Text(error_message(&e, &instance).into()))
+                    .await;
+                close(
+                    &mut socket,
+                    1003,
+                    "binary messages are not understood".into(),
+                )
+                .await;
+                break;
+            }
+            Ok(Some(Ok(Message::Close(_)))) => break,
+            Ok(Some(Ok(_))) => continue, // ping, pong
+        };
+        let request = match parse_message(text.as_str(), limits.max_batch) {
+            Ok(r) => r,
+            Err(e) => {
+                if socket
+                    .send(Message::Text(error_message(&e, &instance).into()))
+                    .await
+                    .is_err()
+                {
+                    break;
+                }
+                continue;
+            }
+        };
+        let commands = match &request {
+            Request::One(c) => std::slice::from_ref(c),
+            Request::Many(b) => b.commands.as_slice(),
+        };
+        let (observations, episode_id) = match run(&state, &entry, &id, commands).await {
+            Ok(done) => done,
+            Err(e) => {
+                let _ = socket
+                    .send(Message::Text(error_message(&e, &instance).into()))
+                    .await;
+                if e.status() == StatusCode::CONFLICT || e.status() == StatusCode::NOT_FOUND {
+                    close(&mut socket, CLOSE_ENDED, "the session has ended".into()).await;
+                } else {
+                    close(
+                        &mut socket,
+                        CLOSE_STORE_FAILED,
+                        "storing the episode failed".into(),
+                    )
+                    .await;
+                }
+                break;
+            }
+        };
+        let over = observations.last().and_then(|o| o.outcome);
+        let answer = match request {
+            Request::One(_) => serde_json::to_string(&StepAnswer {
+                observation: observations
+                    .into_iter()
+                    .next_back()
+                    .expect("one observation"),
+                episode_id: episode_id.clone(),
+            }),
+            Request::Many(_) => serde_json::to_string(&BatchAnswer {
+                observations,
+                episode_id: episode_id.clone(),
+            }),
+        }
+        .unwrap_or_default();
+        if socket.send(Message::Text(answer.into())).await.is_err() {
+            break;
+        }
+        if let Some(outcome) = over {
+            let reason = match &episode_id {
+                Some(e) => format!("{}; episode {e}", outcome.as_str()),
+                None => outcome.as_str().to_owned(),
+            };
+            close(&mut socket, 1000, reason).await;
+            break;
+        }
+    }
+    drop(attached);
+}
+
+/// A table of stored episodes.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TableRequest {
+    /// 1 to 2000 distinct ids of completed episodes (built-in or external).
+    #[schema(min_items = 1, max_items = 2000)]
+    pub episode_ids: Vec<String>,
+}
+
+/// The table.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct EpisodeTable {
+    /// One row per (controller, scenario), in the order they first appear
+    /// among the ids; the columns of a comparison's `results`.
+    pub rows: Vec<crate::compare::ComparisonRow>,
+    /// The rows as Markdown (a per-controller summary, then one line per row).
+    pub markdown: String,
+}
+
+/// The largest table.
+const MAX_TABLE_EPISODES: usize = 2000;
+
+/// Tabulate stored episodes beside each other: external controllers'
+/// (sessions) and built-ins' alike.
+///
+/// Groups the episodes by controller — `external:<name>` for a session's,
+/// the `controller_id` or the kind for a built-in's — and by scenario (the
+/// same scenario document; labelled by its `scenario_id`, else its name,
+/// else `inline`), and aggregates each group exactly as a comparison's cells
+/// (success rate, failures by outcome, means over the successful runs, path
+/// efficiency against the shortest path, smallest clearance, mean score).
+/// To put your controller beside the navigator: run the navigator with
+/// `POST /v1/comparisons` or `POST /v1/episodes` on the same scenarios and
+/// seeds as your sessions, then table all of their episodes. Only completed
+/// episodes (422 for others, at their pointer); 1–2000 ids.
+#[utoipa::path(
+    post, path = "/v1/episode-tables", tag = "episodes",
+    request_body = TableRequest,
+    responses(
+        (status = 200, description = "The table", body = EpisodeTable),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "An unknown episode id", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over 8 MiB", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "No ids, too many, a repeated id, or an episode not completed", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+async fn episode_table(
+    State(state): State<AppState>,
+    caller: Caller,
+    Json(request): Json<TableRequest>,
+) -> Result<Json<EpisodeTable>, ApiError> {
+    let ids = &request.episode_ids;
+    if ids.is_empty() || ids.len() > MAX_TABLE_EPISODES {
+        return Err(invalid(
+            "/episode_ids",
+            format!(
+                "give 1 to {MAX_TABLE_EPISODES} episode ids, got {}",
+                ids.len()
+            ),
+        ));
+    }
+    let mut seen = std::collections::HashSet::new();
+    // (controller label, scenario document) → cell index.
+    let mut index: std::collections::HashMap<(String, String), usize> = Default::default();
+    let mut cells: Vec<(String, String, ScenarioSpec, Vec<crate::sim::EpisodeReport>)> = Vec::new();
+    for (i, id) in ids.iter().enumerate() {
+        let pointer = format!("/episode_ids/{i}");
+        if !seen.insert(id.as_str()) {
+            return Err(invalid(&pointer, format!("episode {id} is listed twice")));
+        }
+        let job = match super::episodes::find_job(&state, &caller, id).await {
+            Ok(job) => job,
+            Err(e) if e.status() == StatusCode::NOT_FOUND => {
+                return Err(ApiError::unknown_reference("episode", id, &pointer));
+            }
+            Err(e) => return Err(e),
+        };
+        if job.status != crate::store::JobStatus::Completed {
+            return Err(invalid(
+                &pointer,
+                format!(
+                    "episode {id} is {}: only completed episodes enter a table",
+                    job.status.as_str()
+                ),
+            ));
+        }
+        let payload: crate::jobs::EpisodePayload = serde_json::from_value(job.payload.clone())
+            .map_err(|e| ApiError::internal(format!("episode {id} payload: {e}")))?;
+        let result: crate::jobs::EpisodeResult = job
+            .result
+            .clone()
+            .map(serde_json::from_value)
+            .transpose()
+            .map_err(|e| ApiError::internal(format!("episode {id} result: {e}")))?
+            .ok_or_else(|| ApiError::internal(format!("episode {id} has no result")))?;
+        let controller = match payload.controller.kind {
+            crate::nav::ControllerKind::External => format!(
+                "external:{}",
+                payload
+                    .controller
+                    .params
+                    .as_ref()
+                    .and_then(|p| p.get("name"))
+                    .and_then(|n| n.as_str())
+                    .unwrap_or("external")
+            ),
+            kind => payload
+                .controller_id
+                .clone()
+                .unwrap_or_else(|| kind.as_str().to_owned()),
+        };
+        let document = serde_json::to_string(&payload.scenario).map_err(ApiError::internal)?;
+        let label = payload
+            .scenario_id
+            .clone()
+            .or_else(|| payload.scenario.name.clone())
+            .unwrap_or_else(|| "inline".to_owned());
+        let report = crate::sim::EpisodeReport {
+            outcome: result.outcome,
+            metrics: result.metrics,
+        };
+        let at = *index
+            .entry((controller.clone(), document))
+            .or_insert_with(|| {
+                cells.push((controller, label, payload.scenario.clone(), Vec::new()));
+                cells.len() - 1
+            });
+        cells[at].3.push(report);
+    }
+    // Shortest paths are A* searches: off the async threads.
+    let rows = tokio::task::spawn_blocking(move || -> Result<Vec<_>, String> {
+        let built: Vec<crate::scenario::Scenario> = cells
+            .iter()
+            .map(|(_, _, spec, _)| spec.build().map_err(|e| e.to_string()))
+            .collect::<Result<_, _>>()?;
+        let table: Vec<(
+            String,
+            String,
+            &crate::scenario::Scenario,
+            Vec<crate::sim::EpisodeReport>,
+        )> = cells
+            .into_iter()
+            .zip(&built)
+            .map(|((c, l, _, runs), s)| (c, l, s, runs))
+            .collect();
+        Ok(crate::compare::table(&table))
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(ApiError::internal)?;
+    let markdown = crate::compare::markdown(&rows);
+    Ok(Json(EpisodeTable { rows, markdown }))
+}
