@@ -655,3 +655,79 @@ async fn with_allow_anonymous_a_request_without_a_key_is_the_anonymous_principal
     assert_eq!(ids(&all), vec![anonymous, hers, before]);
     app.stop().await;
 }
+
+#[tokio::test]
+async fn sessions_are_capped_per_key_and_invisible_to_other_keys() {
+    let mut limits = test_limits();
+    limits.sessions.max_open_per_key = 2;
+    let app = spawn_app_with(limits).await;
+    let alice = create_key(&app, "alice", "write").await;
+    let bob = create_key(&app, "bob", "write").await;
+    let body = json!({"scenario_id": "u", "max_steps": 50});
+    let mut opened = Vec::new();
+    for _ in 0..2 {
+        let response = post(&app, "/v1/sessions", &alice, &body).await;
+        assert_eq!(response.status(), 201);
+        opened.push(
+            response.json::<Value>().await.unwrap()["id"]
+                .as_str()
+                .unwrap()
+                .to_owned(),
+        );
+    }
+    let refused = post(&app, "/v1/sessions", &alice, &body).await;
+    assert!(
+        refused.headers()["ratelimit-policy"]
+            .to_str()
+            .unwrap()
+            .contains("open_sessions"),
+        "{:?}",
+        refused.headers()
+    );
+    let problem = assert_problem(refused, 429).await;
+    assert!(
+        problem["detail"]
+            .as_str()
+            .unwrap()
+            .contains("2 open sessions")
+    );
+    // Another key has its own share, and cannot see or drive alice's sessions.
+    assert_eq!(post(&app, "/v1/sessions", &bob, &body).await.status(), 201);
+    let id = &opened[0];
+    assert_problem(get(&app, &format!("/v1/sessions/{id}"), &bob).await, 404).await;
+    let step = json!({"v": 0.1, "omega": 0});
+    assert_problem(
+        post(&app, &format!("/v1/sessions/{id}/step"), &bob, &step).await,
+        404,
+    )
+    .await;
+    // Ending one gives alice her place back; the episode is hers alone.
+    let ended: Value = send(
+        &app,
+        reqwest::Method::DELETE,
+        &format!("/v1/sessions/{id}"),
+        Some(&alice),
+        None,
+    )
+    .await
+    .json()
+    .await
+    .unwrap();
+    let episode = ended["episode_id"].as_str().unwrap();
+    assert_eq!(
+        get(&app, &format!("/v1/episodes/{episode}"), &alice)
+            .await
+            .status(),
+        200
+    );
+    assert_problem(
+        get(&app, &format!("/v1/episodes/{episode}"), &bob).await,
+        404,
+    )
+    .await;
+    assert_eq!(
+        post(&app, "/v1/sessions", &alice, &body).await.status(),
+        201
+    );
+    app.stop().await;
+}

@@ -246,7 +246,8 @@ async fn the_document_declares_what_the_layers_answer_on_every_operation() {
             }
         }
     }
-    assert_eq!((bodies, lists), (5, LISTS.len()));
+    // Bodies: scenarios, import, episodes, tuning, comparisons; sessions, step, steps, episode tables.
+    assert_eq!((bodies, lists), (9, LISTS.len()));
     let problem = &doc["components"]["schemas"]["Problem"]["properties"];
     for field in ["instance", "request_id"] {
         assert_eq!(problem[field]["type"], "string", "{field}");
