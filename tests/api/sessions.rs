@@ -671,3 +671,34 @@ async fn an_episode_table_puts_external_episodes_beside_built_ins() {
 fn uuid_like() -> String {
     "01a29a7b-0000-7000-8000-000000000000".to_owned()
 }
+
+#[tokio::test]
+async fn a_session_is_stored_on_postgresql_too() {
+    let Some(app) = crate::helpers::spawn_app_on_postgres("sessions", test_limits()).await else {
+        return;
+    };
+    let view = open(
+        &app,
+        json!({"scenario_id": "u", "seed": 2, "max_steps": 200, "name": "pg"}),
+    )
+    .await;
+    let (observations, commands, episode_id) = drive_http(&app, &view).await;
+    let episode = app.get_json(&format!("/v1/episodes/{episode_id}")).await;
+    assert_eq!(episode["status"], "completed");
+    assert_eq!(
+        episode["samples"].as_u64().unwrap(),
+        observations.len() as u64
+    );
+    let recorded = app
+        .get_json(&format!("/v1/episodes/{episode_id}/commands"))
+        .await;
+    assert_eq!(recorded["commands"].as_array().unwrap(), &commands);
+    let trajectory = app
+        .get_json(&format!("/v1/episodes/{episode_id}/trajectory"))
+        .await;
+    assert_eq!(
+        trajectory["samples"].as_array().unwrap().len(),
+        observations.len()
+    );
+    app.stop().await;
+}
