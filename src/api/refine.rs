@@ -274,6 +274,12 @@ fn params_by_kind(doc: &mut Value, name: &str) {
         .iter()
         .flat_map(|(k, _)| k.iter().copied())
         .collect();
+    // `external` names the controller of a session's episode; no request
+    // may ask for it (`ControllerSpec::build` answers 422 pointing to
+    // /v1/sessions), so the request schemas do not offer it.
+    if let Some(Value::Array(kinds)) = doc.pointer_mut("/components/schemas/ControllerKind/enum") {
+        kinds.retain(|k| k != "external");
+    }
     let listed = doc
         .pointer("/components/schemas/ControllerKind/enum")
         .and_then(Value::as_array)
@@ -610,6 +616,54 @@ const LINKS: &[LinkSpec] = &[
         "GetScenario",
         "get_scenario",
         &[("id", "$response.body#/scenarios/0/id")],
+    ),
+    (
+        "/v1/sessions",
+        "post",
+        "201",
+        "GetSession",
+        "get_session",
+        ID,
+    ),
+    (
+        "/v1/sessions",
+        "post",
+        "201",
+        "StepSession",
+        "step_session",
+        ID,
+    ),
+    (
+        "/v1/sessions",
+        "post",
+        "201",
+        "BatchSession",
+        "batch_session",
+        ID,
+    ),
+    (
+        "/v1/sessions",
+        "post",
+        "201",
+        "DeleteSession",
+        "delete_session",
+        ID,
+    ),
+    (
+        "/v1/sessions/{id}",
+        "delete",
+        "200",
+        "GetSessionEpisode",
+        "get_episode",
+        &[("id", "$response.body#/episode_id")],
+    ),
+    (
+        "/v1/sessions/{id}",
+        "delete",
+        "200",
+        "GetSessionCommands",
+        "episode_commands",
+        &[("id", "$response.body#/episode_id")],
     ),
 ];
 

@@ -116,6 +116,10 @@ pub enum ControllerKind {
     /// The navigator with the GA-tuned parameters shipped for the single-ray sonar (`crate::tuned`).
     #[serde(rename = "genetic_fuzzy_tuned_ray1")]
     GeneticFuzzyTunedRay1,
+    /// A controller outside the service, driving the robot over
+    /// `/v1/sessions` (its episodes are stored with this kind). Not runnable
+    /// as a built-in: [`ControllerSpec::build`] refuses it.
+    External,
 }
 
 impl ControllerKind {
@@ -137,12 +141,13 @@ impl ControllerKind {
             ControllerKind::XuTso => "xu_tso",
             ControllerKind::GeneticFuzzyTuned => crate::tuned::CONE,
             ControllerKind::GeneticFuzzyTunedRay1 => crate::tuned::RAY1,
+            ControllerKind::External => "external",
         }
     }
 
-    /// Every kind, in the order comparisons show them (the service lists
-    /// each, with its defaults, as a built-in controller whose id is the
-    /// kind's name).
+    /// Every built-in kind, in the order comparisons show them (the service
+    /// lists each, with its defaults, as a built-in controller whose id is
+    /// the kind's name). [`ControllerKind::External`] is not among them.
     pub const ALL: [ControllerKind; 10] = [
         ControllerKind::GeneticFuzzy,
         ControllerKind::PureFuzzy,
@@ -243,6 +248,13 @@ impl ControllerSpec {
             }
             ControllerKind::GeneticFuzzyTunedRay1 => {
                 ControllerConfig::GeneticFuzzyTunedRay1(parse(params)?)
+            }
+            ControllerKind::External => {
+                return Err(ValidationErrors::one(
+                    "/kind",
+                    "an external controller is not run by the service: drive the robot \
+                     yourself over a session (POST /v1/sessions)",
+                ));
             }
         };
         config.validate().map_err(|e| e.under("/params"))?;
@@ -387,6 +399,14 @@ mod tests {
             .build()
             .unwrap_err();
         assert_eq!(e.first().pointer, "/params/fuzzy/speed_high");
+    }
+
+    #[test]
+    fn an_external_controller_is_not_runnable_as_a_built_in() {
+        let e = spec(r#"{"kind":"external"}"#).build().unwrap_err();
+        assert_eq!(e.first().pointer, "/kind");
+        assert!(e.first().message.contains("/v1/sessions"), "{e}");
+        assert_eq!(ControllerKind::from_name("external"), None);
     }
 
     #[test]

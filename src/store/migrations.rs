@@ -31,9 +31,17 @@ macro_rules! files {
     };
 }
 
-const SQLITE: &[File] =
-    files!("sqlite": "0001_initial.sql", "0002_keys_and_owners.sql", "0003_work_chunks.sql");
-const POSTGRES: &[File] = files!("postgres": "0001_initial.sql", "0003_work_chunks.sql");
+const SQLITE: &[File] = files!(
+    "sqlite": "0001_initial.sql",
+    "0002_keys_and_owners.sql",
+    "0003_work_chunks.sql",
+    "0004_session_commands.sql",
+);
+const POSTGRES: &[File] = files!(
+    "postgres": "0001_initial.sql",
+    "0003_work_chunks.sql",
+    "0004_session_commands.sql",
+);
 
 /// The SQLite schema (`migrations/sqlite/`). It was in `migrations/` before
 /// PostgreSQL came; sqlx records versions and checksums, not paths.

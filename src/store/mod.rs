@@ -175,6 +175,7 @@ mod owners;
 mod page;
 mod retention;
 mod scenarios;
+mod sessions;
 mod stats;
 mod trajectories;
 
@@ -199,6 +200,7 @@ pub use owners::{Owner, Sees};
 pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};
 pub use retention::{MAX_DELETE_BYTES, timestamp_before};
 pub use scenarios::ScenarioRecord;
+pub use sessions::SessionEpisode;
 pub use trajectories::{Chunk, MAX_CHUNKS_PER_READ, TrajectorySummary};
 
 /// How long a statement waits for SQLite's write lock before failing.
