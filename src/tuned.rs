@@ -68,7 +68,7 @@ fn parse(id: &'static str, text: &str) -> Tuned {
 static ALL: LazyLock<Vec<Tuned>> =
     LazyLock::new(|| FILES.iter().map(|(id, text)| parse(id, text)).collect());
 
-/// Every shipped tuned controller, in [`FILES`] order.
+/// Every shipped tuned controller: the cone one, then the single-ray one.
 pub fn all() -> &'static [Tuned] {
     &ALL
 }
