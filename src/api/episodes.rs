@@ -154,17 +154,7 @@ pub(super) fn from_job(job: &JobRecord) -> Result<Episode, ApiError> {
         controller_id: payload.controller_id,
         controller: EpisodeController {
             kind: payload.controller.kind.as_str().to_owned(),
-            name: (payload.controller.kind == crate::nav::ControllerKind::External)
-                .then(|| {
-                    payload
-                        .controller
-                        .params
-                        .as_ref()
-                        .and_then(|p| p.get("name"))
-                        .and_then(|n| n.as_str())
-                        .map(str::to_owned)
-                })
-                .flatten(),
+            name: payload.controller.external_name().map(str::to_owned),
             params: payload.controller.params.unwrap_or_default(),
         },
         seed: payload.seed,

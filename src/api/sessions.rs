@@ -946,13 +946,7 @@ async fn episode_table(
         let controller = match payload.controller.kind {
             crate::nav::ControllerKind::External => format!(
                 "external:{}",
-                payload
-                    .controller
-                    .params
-                    .as_ref()
-                    .and_then(|p| p.get("name"))
-                    .and_then(|n| n.as_str())
-                    .unwrap_or("external")
+                payload.controller.external_name().unwrap_or("external")
             ),
             kind => payload
                 .controller_id

@@ -184,6 +184,17 @@ pub struct ControllerSpec {
     pub params: Option<serde_json::Value>,
 }
 
+impl ControllerSpec {
+    /// An external controller's name (a session's episode records it as
+    /// `params.name`); `None` for a built-in kind or a session without one.
+    pub fn external_name(&self) -> Option<&str> {
+        if self.kind != ControllerKind::External {
+            return None;
+        }
+        self.params.as_ref()?.get("name")?.as_str()
+    }
+}
+
 /// A validated controller: its kind and complete parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", content = "params", rename_all = "snake_case")]
