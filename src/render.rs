@@ -251,6 +251,23 @@ fn caption_height(lines: usize) -> f64 {
 
 /// The mark drawn where a run ended in contact: the body circle at the
 /// contact pose and a cross inside it.
+/// An SVG path of a grid's occupied rectangles, in picture coordinates.
+fn grid_path(grid: &crate::world::GridSpec, f: &Frame) -> String {
+    let mut d = String::new();
+    for (lo, hi) in grid.rectangles() {
+        let _ = write!(
+            d,
+            "M{:.2} {:.2}H{:.2}V{:.2}H{:.2}Z",
+            f.x(lo.x),
+            f.y(hi.y),
+            f.x(hi.x),
+            f.y(lo.y),
+            f.x(lo.x)
+        );
+    }
+    d
+}
+
 fn collision_mark(out: &mut String, cx: f64, cy: f64, r: f64) {
     let r = r.max(4.0);
     let a = (0.6 * r).max(3.0);
@@ -376,35 +393,13 @@ fn draw_panel(
         }
     }
     if let Some(grid) = &spec.world.grid {
-        let mut d = String::new();
-        for (lo, hi) in grid.rectangles() {
-            let _ = write!(
-                d,
-                "M{:.2} {:.2}H{:.2}V{:.2}H{:.2}Z",
-                f.x(lo.x),
-                f.y(hi.y),
-                f.x(hi.x),
-                f.y(lo.y),
-                f.x(lo.x)
-            );
-        }
+        let d = grid_path(grid, f);
         let _ = writeln!(out, r#"<path d="{d}" fill="{WALL_COLOUR}"/>"#);
     }
     // What the planner was told (a known_world grid), outlined: a filled
     // block without an outline is an obstacle the map did not show.
     if let Some(grid) = spec.known_world.as_ref().and_then(|k| k.grid.as_ref()) {
-        let mut d = String::new();
-        for (lo, hi) in grid.rectangles() {
-            let _ = write!(
-                d,
-                "M{:.2} {:.2}H{:.2}V{:.2}H{:.2}Z",
-                f.x(lo.x),
-                f.y(hi.y),
-                f.x(hi.x),
-                f.y(lo.y),
-                f.x(lo.x)
-            );
-        }
+        let d = grid_path(grid, f);
         let _ = writeln!(
             out,
             r#"<path class="known-world" d="{d}" fill="none" stroke="{PLAN_COLOUR}" stroke-width="0.8"/>"#
