@@ -12,7 +12,8 @@
 //! (a session is bound to the process that created it, `docs/SCALING.md`),
 //! caps them (per process, per principal), and expires idle ones. An ended
 //! session leaves a tombstone naming its episode for one idle period, so a
-//! late step answers 409 with the episode's id rather than 404.
+//! late step answers 409 with the episode's id rather than 404; a session
+//! the client deleted is gone (410, the problem naming its episode).
 //!
 //! Determinism: the same scenario, seed, sensing range, step limit and
 //! command sequence give the same observations byte for byte; commands are
@@ -438,6 +439,9 @@ pub enum Entry {
         owner: Owner,
         /// When it ended.
         at: Instant,
+        /// Whether the client deleted it (`DELETE /v1/sessions/{id}`): then
+        /// the session resource is gone (410) rather than ended (200).
+        deleted: bool,
     },
 }
 
@@ -541,8 +545,17 @@ impl Registry {
                 outcome,
                 owner,
                 at: Instant::now(),
+                deleted: false,
             },
         );
+    }
+
+    /// Marks an ended session as deleted by its client (a no-op for an open
+    /// or unknown one). The tombstone keeps its expiry.
+    pub fn mark_deleted(&self, id: &str) {
+        if let Some(Entry::Ended { deleted, .. }) = lock(&self.entries).get_mut(id) {
+            *deleted = true;
+        }
     }
 
     /// Removes an entry (a session whose storing failed).

@@ -192,11 +192,6 @@ impl ApiError {
         Self::new(StatusCode::NOT_FOUND, "not-found", missing(entity, id))
     }
 
-    /// 404 with its own sentence.
-    pub fn not_found_detail(detail: impl Into<String>) -> Self {
-        Self::new(StatusCode::NOT_FOUND, "not-found", detail)
-    }
-
     /// 404 for an id a request body refers to, with its pointer.
     pub fn unknown_reference(entity: &str, id: &str, pointer: &str) -> Self {
         let mut e = Self::not_found(entity, id);
@@ -271,6 +266,11 @@ impl ApiError {
     /// 409: the resource is not in a state that allows this (yet).
     pub fn conflict(detail: impl Into<String>) -> Self {
         Self::new(StatusCode::CONFLICT, "conflict", detail)
+    }
+
+    /// 410: the resource existed and its client removed it.
+    pub fn gone(detail: impl Into<String>) -> Self {
+        Self::new(StatusCode::GONE, "gone", detail)
     }
 
     /// 413: the body is larger than the documented limit.

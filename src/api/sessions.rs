@@ -420,13 +420,15 @@ async fn end_session(
 }
 
 /// One session: an open one with its current observation, or an ended
-/// one with its episode (kept for the idle period after it ended).
+/// one with its episode (kept for the idle period after it ended). A
+/// session its client deleted is gone: 410, the problem naming its episode.
 #[utoipa::path(
     get, path = "/v1/sessions/{id}", tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
     responses(
         (status = 200, description = "The session", body = SessionView),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 410, description = "The client deleted the session; the detail names its episode", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn get_session(
@@ -441,6 +443,13 @@ async fn get_session(
         }
         Entry::Ended {
             episode_id,
+            deleted: true,
+            ..
+        } => Err(ApiError::gone(format!(
+            "session {id} was deleted; it is stored as episode {episode_id} (/v1/episodes/{episode_id})"
+        ))),
+        Entry::Ended {
+            episode_id,
             outcome,
             ..
         } => Ok(Json(view_ended(&state, &id, episode_id, outcome))),
@@ -448,8 +457,9 @@ async fn get_session(
 }
 
 /// End a session now: it is stored as a cancelled episode (with the
-/// trajectory and commands so far). An ended session answers with its
-/// episode, as before.
+/// trajectory and commands so far). A session that had already ended (or
+/// was deleted) answers with its episode, as before; after a DELETE the
+/// session is gone (`GET` 410).
 #[utoipa::path(
     delete, path = "/v1/sessions/{id}", tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
@@ -473,6 +483,7 @@ async fn delete_session(
         )
         .await?;
     }
+    state.sessions.mark_deleted(&id);
     match entry_of(&state, &caller, &id)? {
         Entry::Ended {
             episode_id,
@@ -599,13 +610,15 @@ async fn batch_session(
 /// (`GET /v1/episodes/{id}/scenario`), seed, `max_steps` and
 /// `controller.params.sensing_range`, send these commands (in batches of at
 /// most 256) and the observations and the stored trajectory are the
-/// original's, byte for byte. 404 for an episode of a built-in controller.
+/// original's, byte for byte. 409 for an episode of a built-in controller
+/// (it exists, but nothing recorded its commands).
 #[utoipa::path(
     get, path = "/v1/episodes/{id}/commands", tag = "episodes",
     params(("id" = String, Path, description = "Episode id")),
     responses(
         (status = 200, description = "The commands", body = RecordedCommands),
-        (status = 404, description = "No such episode, or one that did not run as a session", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such episode", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The episode ran a built-in controller: only a session's episode has recorded commands", body = Problem, content_type = "application/problem+json"),
     )
 )]
 async fn episode_commands(
@@ -615,7 +628,7 @@ async fn episode_commands(
 ) -> Result<Json<RecordedCommands>, ApiError> {
     super::episodes::find_job(&state, &caller, &id).await?;
     let (count, bytes) = state.store.session_commands(&id).await?.ok_or_else(|| {
-        ApiError::not_found_detail(format!(
+        ApiError::conflict(format!(
             "episode {id} ran a built-in controller; only a session's episode has recorded commands"
         ))
     })?;

@@ -442,6 +442,35 @@ async fn deleting_a_session_stores_it_and_the_cap_refuses_with_503() {
         .await;
     assert_eq!(episode["status"], "cancelled");
     assert_eq!(episode["samples"], 1, "the initial state");
+    // Deleted, the session is gone (410 naming its episode); a repeated
+    // DELETE answers as the first; a late command is 409.
+    let problem = assert_problem(app.get(&format!("/v1/sessions/{id}")).await, 410).await;
+    assert_eq!(problem["type"], "urn:culdesac:problem:gone");
+    assert!(
+        problem["detail"]
+            .as_str()
+            .unwrap()
+            .contains(deleted["episode_id"].as_str().unwrap())
+    );
+    let again: Value = app
+        .client
+        .delete(app.url(&format!("/v1/sessions/{id}")))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(again["episode_id"], deleted["episode_id"]);
+    assert_problem(
+        app.post_json(
+            &format!("/v1/sessions/{id}/step"),
+            &json!({"v": 0, "omega": 0}),
+        )
+        .await,
+        409,
+    )
+    .await;
     open(&app, json!({"scenario_id": "u"})).await;
     app.stop().await;
 }
@@ -566,8 +595,20 @@ async fn bad_session_requests_and_commands_are_problems_with_pointers() {
         .submit_episode(json!({"scenario_id": "u", "max_steps": 10}))
         .await;
     app.wait_finished(&format!("/v1/episodes/{built_in}")).await;
-    assert_problem(
+    let problem = assert_problem(
         app.get(&format!("/v1/episodes/{built_in}/commands")).await,
+        409,
+    )
+    .await;
+    assert!(
+        problem["detail"]
+            .as_str()
+            .unwrap()
+            .contains("built-in controller")
+    );
+    assert_problem(
+        app.get(&format!("/v1/episodes/{}/commands", uuid_like()))
+            .await,
         404,
     )
     .await;
