@@ -8,7 +8,7 @@
 #   STEPS=sets,validate scripts/tuned_recipe.sh DIR   only some steps
 #
 # Steps: sets (scripts/tuned_sets.py), tune (the two `culdesac tune` runs,
-# about 4 min CPU together), check (the tuned `params` and the tune file's
+# about 12 min CPU together), check (the tuned `params` and the tune file's
 # `tuning` block equal the shipped ones; exit 1 if not), select (defaults vs
 # tuned on the selection sets), validate (defaults vs tuned on every
 # validation set; select and validate write Markdown and JSON into DIR),
@@ -28,12 +28,13 @@ mkdir -p "$DIR"
 
 # The recipe: the GA's settings, the same for both sonar models ...
 TUNE_ARGS=(--population 32 --generations 30 --seed 1 --episode-seeds 1,2,3 --max-steps 15000)
-# ... and per shipped controller: its id, robot overrides, and the options
-# the selection sets chose (docs/TUNING.md: the cone with the clip and the
-# turn-rate limit as genes, the single ray with the 16 genes of the paper).
+# ... and per shipped controller: its id, its training set, robot overrides,
+# and the options the selection sets chose (docs/TUNING.md: the cone with the
+# clip and the turn-rate limit as genes on the wide training set, the single
+# ray with the 16 genes of the paper on the 30-scenario one).
 CONTROLLERS=(
-  'genetic_fuzzy_tuned {"beam_rays":5} --genes extended'
-  'genetic_fuzzy_tuned_ray1 {"beam_rays":1}'
+  'genetic_fuzzy_tuned train_wide {"beam_rays":5} --genes extended'
+  'genetic_fuzzy_tuned_ray1 train {"beam_rays":1}'
 )
 VALIDATION=val_paper,val_traps,val_barn,val_movingai_room-32-32-4,val_movingai_room-64-64-8,val_movingai_maze-32-32-4,val_movingai_random-32-32-10
 
@@ -45,10 +46,10 @@ fi
 
 if has tune; then
   for c in "${CONTROLLERS[@]}"; do
-    read -r id robot options <<<"$c"
+    read -r id train robot options <<<"$c"
     rm -f "$DIR/$id.tune.state.json"
     # shellcheck disable=SC2086
-    "$CULDESAC" tune --scenarios "$DIR/train.json" --robot-json "$robot" "${TUNE_ARGS[@]}" \
+    "$CULDESAC" tune --scenarios "$DIR/$train.json" --robot-json "$robot" "${TUNE_ARGS[@]}" \
       $options $THREADS --out "$DIR/$id.tune.json" > "$DIR/$id.tune.out"
     echo "tuned $id: $(cat "$DIR/$id.tune.out")" >&2
   done
@@ -57,7 +58,7 @@ fi
 if has check; then
   status=0
   for c in "${CONTROLLERS[@]}"; do
-    read -r id _ _ <<<"$c"
+    read -r id _ _ _ <<<"$c"
     python3 scripts/tuned_ship.py check "$DIR/$id.tune.json" "data/tuned/$id.json" || status=1
   done
   [ $status -eq 0 ] || exit 1
@@ -68,7 +69,7 @@ for step in select validate; do
   sets=select_barn,select_traps seeds=1,2,3
   if [ $step = validate ]; then sets=$VALIDATION seeds=1,2,3,4,5; fi
   for c in "${CONTROLLERS[@]}"; do
-    read -r id robot _ <<<"$c"
+    read -r id _ robot _ <<<"$c"
     rays=$(python3 -c 'import json, sys; print(json.loads(sys.argv[1])["beam_rays"])' "$robot")
     # shellcheck disable=SC2086
     python3 scripts/tuned_eval.py "$DIR" "$sets" --rays "$rays" --controller genetic_fuzzy \
@@ -80,7 +81,7 @@ done
 if has ship; then
   : "${COMMIT:?set COMMIT to the commit the recipe ran at}"
   for c in "${CONTROLLERS[@]}"; do
-    read -r id robot options <<<"$c"
-    python3 scripts/tuned_ship.py ship "$DIR" "$id" "$robot" "${TUNE_ARGS[*]} $options" "$COMMIT"
+    read -r id train robot options <<<"$c"
+    python3 scripts/tuned_ship.py ship "$DIR" "$id" "$train" "$robot" "${TUNE_ARGS[*]} $options" "$COMMIT"
   done
 fi

@@ -11,6 +11,10 @@ the sets are rebuilt from their sources every time. Three disjoint sets
 - train.json (30 scenarios): u, corner, snail, trap-0 … trap-5; the BARN
   worlds n ≡ 2 (mod 18) (17 worlds: 2, 20, …, 290); four Moving AI
   room-32-32-4 problems (the 7th, 20th, 33rd and 46th the importer keeps).
+- train_wide.json (63 scenarios, an experiment the shipped pair did not
+  use; docs/TUNING.md): train.json with the BARN worlds n ≡ 2 (mod 6) (50,
+  the 17 above among them) in place of its 17. Over the service's 32 a
+  job; `culdesac tune` takes up to 256.
 - select_barn.json, select_traps.json (model selection, never trained
   on): the BARN worlds n ≡ 4 (mod 6) (50); trap-200 … trap-219.
 - validation: files never used to train or select, one per family:
@@ -33,6 +37,7 @@ import sys
 PAPER = ["open", "corner", "u", "loop", "recursive-u", "snail", "dead-end", "convex-concave", "long-wall"]
 TRAIN_TRAPS = ["u", "corner", "snail"] + [f"trap-{n}" for n in range(6)]
 TRAIN_BARN = list(range(2, 300, 18))
+TRAIN_WIDE_BARN = list(range(2, 300, 6))
 SELECT_BARN = list(range(4, 300, 6))
 VAL_BARN = list(range(0, 300, 6))
 TRAIN_ROOM_INDICES = [6, 19, 32, 45]
@@ -62,11 +67,13 @@ def main() -> int:
 
     assert not set(TRAIN_BARN) & set(SELECT_BARN) and not set(TRAIN_BARN) & set(VAL_BARN)
     assert not set(SELECT_BARN) & set(VAL_BARN)
+    assert not set(TRAIN_WIDE_BARN) & (set(SELECT_BARN) | set(VAL_BARN))
 
     room = movingai("room-32-32-4")
     train_rooms = [room[i] for i in TRAIN_ROOM_INDICES]
     sets = {
         "train": [scenario(n) for n in TRAIN_TRAPS] + [barn(n) for n in TRAIN_BARN] + train_rooms,
+        "train_wide": [scenario(n) for n in TRAIN_TRAPS] + [barn(n) for n in TRAIN_WIDE_BARN] + train_rooms,
         "select_barn": [barn(n) for n in SELECT_BARN],
         "select_traps": [scenario(f"trap-{n}") for n in range(200, 220)],
         "val_paper": [scenario(n) for n in PAPER],
@@ -77,10 +84,10 @@ def main() -> int:
         problems = room if m == "room-32-32-4" else movingai(m)
         trained = {s["name"] for s in train_rooms}
         sets[f"val_movingai_{m}"] = [s for s in problems if s["name"] not in trained]
-    names = [s["name"] for s in sets["train"]]
+    names = {s["name"] for k in ("train", "train_wide") for s in sets[k]}
     for k, v in sets.items():
-        if k != "train":
-            assert k == "val_paper" or not {s["name"] for s in v} & set(names), k
+        if not k.startswith("train"):
+            assert k == "val_paper" or not {s["name"] for s in v} & names, k
         with open(os.path.join(a.out, f"{k}.json"), "w") as f:
             json.dump(v, f, sort_keys=True)
             f.write("\n")

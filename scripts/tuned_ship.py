@@ -2,7 +2,7 @@
 """Write or check a shipped tuned controller (data/tuned/ID.json).
 
     python3 scripts/tuned_ship.py check TUNE_OUT SHIPPED
-    python3 scripts/tuned_ship.py ship DIR ID ROBOT_JSON TUNE_ARGS COMMIT
+    python3 scripts/tuned_ship.py ship DIR ID TRAIN ROBOT_JSON TUNE_ARGS COMMIT
 
 `check`: the `params` and the `tuning` block of a `culdesac tune --out`
 file equal the shipped file's `params` and `provenance.tuning`, exactly
@@ -10,7 +10,8 @@ file equal the shipped file's `params` and `provenance.tuning`, exactly
 and the shipped file lacks is reported but allowed: a parameter added to the
 navigator after the recipe ran, at its default. Exit 1 on any difference.
 
-`ship`: writes data/tuned/ID.json from DIR/ID.tune.json and the
+`ship`: writes data/tuned/ID.json from DIR/ID.tune.json (tuned on
+DIR/TRAIN.json, a set of scripts/tuned_sets.py) and the
 DIR/ID.select.json and DIR/ID.validate.json tables of
 scripts/tuned_eval.py, with the provenance `GET /v1/controllers` shows.
 Used by scripts/tuned_recipe.sh.
@@ -49,16 +50,17 @@ def check(tune_out: str, shipped_path: str) -> int:
     return 0
 
 
-def ship(d: str, id: str, robot: str, args: str, commit: str) -> int:
+def ship(d: str, id: str, train: str, robot: str, args: str, commit: str) -> int:
     tune = json.load(open(f"{d}/{id}.tune.json"))
     provenance = {
         "recipe": "scripts/tuned_recipe.sh",
-        "command": f"culdesac tune --scenarios train.json --robot-json '{robot}' {args}".strip(),
+        "command": f"culdesac tune --scenarios {train}.json --robot-json '{robot}' {args}".strip(),
         "commit": commit,
         "robot": json.loads(robot),
         "sets": "built by scripts/tuned_sets.py from the built-in worlds and the shared maps: "
-        "train.json to tune on; select_barn.json and select_traps.json to choose the options; "
+        f"{train}.json to tune on; select_barn.json and select_traps.json to choose the options; "
         "val_*.json to report (docs/TUNING.md, \"Tuned built-in controllers\")",
+        "training_set": train,
         "tuning": tune["tuning"],
         "selection": json.load(open(f"{d}/{id}.select.json")),
         "validation": json.load(open(f"{d}/{id}.validate.json")),
@@ -74,6 +76,6 @@ def ship(d: str, id: str, robot: str, args: str, commit: str) -> int:
 if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] == "check":
         sys.exit(check(sys.argv[2], sys.argv[3]))
-    if len(sys.argv) == 7 and sys.argv[1] == "ship":
+    if len(sys.argv) == 8 and sys.argv[1] == "ship":
         sys.exit(ship(*sys.argv[2:]))
     sys.exit(__doc__)

@@ -167,11 +167,12 @@ fn the_shipped_parameters_score_their_recorded_training_fitness() {
         .status()
         .expect("python3 runs");
     assert!(status.success());
-    let text = std::fs::read_to_string(dir.path().join("train.json")).unwrap();
-    let train: Vec<ScenarioSpec> = serde_json::from_str(&text).unwrap();
     for shipped in culdesac::tuned::all() {
         let p = &shipped.provenance;
         let t = &p["tuning"];
+        let set = p["training_set"].as_str().expect("provenance.training_set");
+        let text = std::fs::read_to_string(dir.path().join(format!("{set}.json"))).unwrap();
+        let train: Vec<ScenarioSpec> = serde_json::from_str(&text).unwrap();
         let names: Vec<&str> = train.iter().map(|s| s.name.as_deref().unwrap()).collect();
         let recorded: Vec<&str> = t["scenarios"]
             .as_array()

@@ -315,7 +315,7 @@ async fn create_tuning_job(
     };
     let config = request.config();
     config
-        .validate(scenarios.len())
+        .validate(scenarios.len(), crate::tuning::MAX_SCENARIOS)
         .map_err(|e| {
             // The core names the scenario count `/scenarios`; say which field was sent.
             let field = if request.scenario_ids.is_some() {

@@ -29,8 +29,14 @@ use crate::validation::{ValidationErrors, Validator};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-/// Most scenarios in one tuning run.
+/// Most scenarios in one tuning job of the service (`POST /v1/tuning-jobs`):
+/// a shared server's bound on one job's fitness.
 pub const MAX_SCENARIOS: usize = 32;
+/// Most scenarios in one tuning run on the user's own machine (`culdesac
+/// tune`), where only the user's time is spent: the tuned built-ins' recipe
+/// trains on 63 (docs/TUNING.md). The episode total is bounded either way
+/// ([`MAX_EPISODES`]).
+pub const MAX_LOCAL_SCENARIOS: usize = 256;
 /// Most noise seeds per scenario.
 pub const MAX_EPISODE_SEEDS: usize = 8;
 /// Largest step limit of one tuning episode.
@@ -257,9 +263,15 @@ impl TuningConfig {
             .saturating_mul(self.episode_seeds().len() as u64)
     }
 
-    /// Validates the settings for `scenario_count` scenarios. Pointers name
-    /// the request's fields (`/population`, `/blx_alpha`, …).
-    pub fn validate(&self, scenario_count: usize) -> Result<(), ValidationErrors> {
+    /// Validates the settings for `scenario_count` scenarios, at most
+    /// `max_scenarios` ([`MAX_SCENARIOS`] for a job of the service,
+    /// [`MAX_LOCAL_SCENARIOS`] for the CLI). Pointers name the request's
+    /// fields (`/population`, `/blx_alpha`, …).
+    pub fn validate(
+        &self,
+        scenario_count: usize,
+        max_scenarios: usize,
+    ) -> Result<(), ValidationErrors> {
         let mut v = Validator::new();
         let field_of = |e: &GaError| match e {
             GaError::Invalid { field, .. } => field.to_string(),
@@ -315,9 +327,9 @@ impl TuningConfig {
             ),
         );
         v.check(
-            (1..=MAX_SCENARIOS).contains(&scenario_count),
+            (1..=max_scenarios).contains(&scenario_count),
             "/scenarios",
-            format!("a tuning run uses 1 to {MAX_SCENARIOS} scenarios, got {scenario_count}"),
+            format!("a tuning run uses 1 to {max_scenarios} scenarios, got {scenario_count}"),
         );
         if let Err(e) = self.planner.validate() {
             for f in e.under("/planner").0 {
@@ -348,12 +360,14 @@ pub struct Tuning {
 }
 
 impl Tuning {
-    /// Validates `config` and prepares the run. Untuned parameters are the defaults.
+    /// Validates `config` and prepares the run. Untuned parameters are the
+    /// defaults. The scenario count is checked against the loosest bound,
+    /// [`MAX_LOCAL_SCENARIOS`]; the service checks its own at submission.
     pub fn new(
         scenarios: Vec<Scenario>,
         config: &TuningConfig,
     ) -> Result<Tuning, ValidationErrors> {
-        config.validate(scenarios.len())?;
+        config.validate(scenarios.len(), MAX_LOCAL_SCENARIOS)?;
         let bounds: Vec<GeneBounds> = config
             .genes
             .genes()
@@ -403,5 +417,34 @@ impl Tuning {
     pub fn params(&self, genome: &[f64]) -> NavigatorParams {
         from_genome_of(genome, self.fitness.base(), self.fitness.genes())
             .expect("GA genomes lie inside the bounds")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scenario_bound_is_the_callers() {
+        let config = TuningConfig::default();
+        let pointer = |e: ValidationErrors| e.0[0].pointer.clone();
+        assert_eq!(
+            pointer(config.validate(33, MAX_SCENARIOS).unwrap_err()),
+            "/scenarios"
+        );
+        assert!(config.validate(32, MAX_SCENARIOS).is_ok());
+        assert!(config.validate(63, MAX_LOCAL_SCENARIOS).is_ok());
+        assert_eq!(
+            pointer(
+                config
+                    .validate(MAX_LOCAL_SCENARIOS + 1, MAX_LOCAL_SCENARIOS)
+                    .unwrap_err()
+            ),
+            "/scenarios"
+        );
+        assert_eq!(
+            pointer(config.validate(0, MAX_LOCAL_SCENARIOS).unwrap_err()),
+            "/scenarios"
+        );
     }
 }

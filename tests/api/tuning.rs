@@ -146,6 +146,31 @@ async fn inline_training_scenarios_are_accepted_and_validated_with_pointers() {
         .await;
     let body = assert_problem(r, 422).await;
     assert_eq!(body["errors"][0]["pointer"], "/scenarios/1/goal");
+    // The service's bound is 32 scenarios a job (the CLI's is larger),
+    // whichever field carries them.
+    let r = app
+        .post_json(
+            "/v1/tuning-jobs",
+            &json!({"scenarios": vec![crate::scenarios::box_world(); 33], "population": 4, "generations": 1}),
+        )
+        .await;
+    let body = assert_problem(r, 422).await;
+    assert_eq!(body["errors"][0]["pointer"], "/scenarios", "{body}");
+    assert!(
+        body["errors"][0]["detail"]
+            .as_str()
+            .unwrap()
+            .contains("1 to 32"),
+        "{body}"
+    );
+    let r = app
+        .post_json(
+            "/v1/tuning-jobs",
+            &json!({"scenario_ids": vec!["u"; 33], "population": 4, "generations": 1}),
+        )
+        .await;
+    let body = assert_problem(r, 422).await;
+    assert_eq!(body["errors"][0]["pointer"], "/scenario_ids", "{body}");
     let mut request = small_tuning(1);
     request.as_object_mut().unwrap().remove("scenario_ids");
     request["scenarios"] = json!([crate::scenarios::box_world()]);
