@@ -36,6 +36,20 @@ async fn open(app: &crate::helpers::TestApp, body: Value) -> Value {
     view
 }
 
+/// `DELETE /v1/sessions/{id}`: asserts 200 and returns the ended view.
+async fn delete(app: &crate::helpers::TestApp, id: &str) -> Value {
+    let response = app
+        .client
+        .delete(app.url(&format!("/v1/sessions/{id}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), 200);
+    let view: Value = response.json().await.unwrap();
+    assert_eq!(view["status"], "ended");
+    view
+}
+
 /// Drives a session over HTTP one command at a time with [`react`] until it
 /// ends; returns the observations (the first included), the commands and
 /// the episode id.
@@ -425,15 +439,7 @@ async fn deleting_a_session_stores_it_and_the_cap_refuses_with_503() {
     );
     // Deleting one frees its place.
     let id = a["id"].as_str().unwrap();
-    let response = app
-        .client
-        .delete(app.url(&format!("/v1/sessions/{id}")))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(response.status(), 200);
-    let deleted: Value = response.json().await.unwrap();
-    assert_eq!(deleted["status"], "ended");
+    let deleted = delete(&app, id).await;
     let episode = app
         .get_json(&format!(
             "/v1/episodes/{}",
@@ -452,15 +458,7 @@ async fn deleting_a_session_stores_it_and_the_cap_refuses_with_503() {
             .unwrap()
             .contains(deleted["episode_id"].as_str().unwrap())
     );
-    let again: Value = app
-        .client
-        .delete(app.url(&format!("/v1/sessions/{id}")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let again = delete(&app, id).await;
     assert_eq!(again["episode_id"], deleted["episode_id"]);
     assert_problem(
         app.post_json(
@@ -681,15 +679,7 @@ async fn an_episode_table_puts_external_episodes_beside_built_ins() {
     .await;
     assert_eq!(problem["errors"][0]["pointer"], "/episode_ids/0");
     let deleted = open(&app, json!({"scenario_id": "u"})).await;
-    let gone: Value = app
-        .client
-        .delete(app.url(&format!("/v1/sessions/{}", deleted["id"].as_str().unwrap())))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let gone = delete(&app, deleted["id"].as_str().unwrap()).await;
     let problem = assert_problem(
         app.post_json(
             "/v1/episode-tables",
