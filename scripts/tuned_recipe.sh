@@ -27,14 +27,15 @@ THREADS=${THREADS:+--threads $THREADS}
 mkdir -p "$DIR"
 
 # The recipe: the GA's settings, the same for both sonar models ...
-TUNE_ARGS=(--population 32 --generations 30 --seed 1 --episode-seeds 1,2,3 --max-steps 15000)
+TUNE_ARGS=(--population 32 --generations 30 --episode-seeds 1,2,3 --max-steps 15000)
 # ... and per shipped controller: its id, its training set, robot overrides,
-# and the options the selection sets chose (docs/TUNING.md: the cone with the
-# clip and the turn-rate limit as genes on the wide training set, the single
-# ray with the 16 genes of the paper on the 30-scenario one).
+# and the options and GA seed the selection sets chose (docs/TUNING.md: the
+# cone with the clip and the turn-rate limit as genes on the wide training
+# set, GA seed 1; the single ray with the 16 genes of the paper on the
+# 30-scenario one, the best of GA seeds 1-6, seed 5).
 CONTROLLERS=(
-  'genetic_fuzzy_tuned train_wide {"beam_rays":5} --genes extended'
-  'genetic_fuzzy_tuned_ray1 train {"beam_rays":1}'
+  'genetic_fuzzy_tuned train_wide {"beam_rays":5} --genes extended --seed 1'
+  'genetic_fuzzy_tuned_ray1 train {"beam_rays":1} --seed 5'
 )
 VALIDATION=val_paper,val_traps,val_barn,val_movingai_room-32-32-4,val_movingai_room-64-64-8,val_movingai_maze-32-32-4,val_movingai_random-32-32-10
 
