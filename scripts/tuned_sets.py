@@ -11,10 +11,10 @@ the sets are rebuilt from their sources every time. Three disjoint sets
 - train.json (30 scenarios): u, corner, snail, trap-0 … trap-5; the BARN
   worlds n ≡ 2 (mod 18) (17 worlds: 2, 20, …, 290); four Moving AI
   room-32-32-4 problems (the 7th, 20th, 33rd and 46th the importer keeps).
-- train_wide.json (63 scenarios, an experiment the shipped pair did not
-  use; docs/TUNING.md): train.json with the BARN worlds n ≡ 2 (mod 6) (50,
-  the 17 above among them) in place of its 17. Over the service's 32 a
-  job; `culdesac tune` takes up to 256.
+- train_wide.json (63 scenarios, the shipped cone's; docs/TUNING.md):
+  train.json with the BARN worlds n ≡ 2 (mod 6) (50, the 17 above among
+  them) in place of its 17. Over the service's 32 a job; `culdesac tune`
+  takes up to 256.
 - select_barn.json, select_traps.json (model selection, never trained
   on): the BARN worlds n ≡ 4 (mod 6) (50); trap-200 … trap-219.
 - validation: files never used to train or select, one per family:
