@@ -1,7 +1,8 @@
 #!/bin/sh
 # Issue 14, item 5 (docs/MAPS.md, "Leaving the wall on sight"): the
 # map-less navigator with the paper's leave rule against
-# `switching.sight_range` of 1, 2, 3 and 5 m, on the nine paper worlds
+# `switching.sight_range` of 1, 2, 3 and 5 m, and 3 and 5 m with the
+# 0.23 m `sight_corridor`, on the nine paper worlds
 # (seeds 1-5), the 150 BARN worlds (seeds 1-3), the Moving AI
 # maze-32-32-4, room-32-32-4 and room-64-64-8 problems (seed 1) and the four
 # lse_arena problems of docs/MAPS.md (seeds 1-3). The shared maps are read
@@ -35,6 +36,11 @@ files="--controller-file paper.json"
 for r in 1 2 3 5; do
   echo "{\"kind\": \"genetic_fuzzy\", \"params\": {\"switching\": {\"sight_range\": $r}}}" > "sight-${r}m.json"
   files="$files --controller-file sight-${r}m.json"
+done
+# ...and with the body-wide corridor test (`sight_corridor`, the body's 0.23 m).
+for r in 3 5; do
+  echo "{\"kind\": \"genetic_fuzzy\", \"params\": {\"switching\": {\"sight_range\": $r, \"sight_corridor\": 0.23}}}" > "sight-${r}m-corridor.json"
+  files="$files --controller-file sight-${r}m-corridor.json"
 done
 
 # shellcheck disable=SC2086

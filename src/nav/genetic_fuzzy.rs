@@ -71,6 +71,12 @@ pub struct SwitchingParams {
     /// clip. Measured against the paper's rule in docs/MAPS.md ("Leaving
     /// the wall on sight"); docs/PAPER.md N1. 0 to 5 m.
     pub sight_range: f64,
+    /// Option with `sight_range` (0, the default, is off): the half-width,
+    /// metres, of a corridor from the robot to the target that every sonar
+    /// axis crossing it must see across, echo-free, before the target
+    /// counts as in sight — the body's width, not two rays, must pass
+    /// (docs/PAPER.md N2). 0 to 1 m.
+    pub sight_corridor: f64,
 }
 
 impl Default for SwitchingParams {
@@ -89,12 +95,16 @@ impl Default for SwitchingParams {
             retrigger_cooldown: 1.0,
             leave_rule: LeaveRule::Pledge,
             sight_range: 0.0,
+            sight_corridor: 0.0,
         }
     }
 }
 
 /// Largest `sight_range`: the P3-DX sonars' 5 m.
 pub const MAX_SIGHT_RANGE: f64 = 5.0;
+
+/// Largest `sight_corridor` half-width, metres.
+pub const MAX_SIGHT_CORRIDOR: f64 = 1.0;
 
 /// Bounds of the tunable switching fields, `(name, lo, hi)`.
 pub const SWITCHING_BOUNDS: [(&str, f64, f64); 11] = [
@@ -162,6 +172,13 @@ impl NavigatorParams {
             MAX_SIGHT_RANGE,
             "/switching/sight_range",
             "sight_range",
+        );
+        v.in_range(
+            self.switching.sight_corridor,
+            0.0,
+            MAX_SIGHT_CORRIDOR,
+            "/switching/sight_corridor",
+            "sight_corridor",
         );
     }
 }
@@ -266,7 +283,8 @@ impl Controller for GeneticFuzzy {
                 || self.episode_max_shift > p.min_episode_shift;
             let in_sight = p.sight_range > 0.0
                 && goal_distance < self.entered_distance.min(self.sight_left_at)
-                && goal_in_sight(obs, goal_distance, u_real, p.sight_range);
+                && goal_in_sight(obs, goal_distance, u_real, p.sight_range)
+                && corridor_clear(obs, goal_distance, u_real, p.sight_corridor);
             if long_enough && (in_sight || (way_free && counter_home)) {
                 if !(way_free && counter_home) {
                     self.sight_left_at = goal_distance;
@@ -333,6 +351,45 @@ fn goal_in_sight(obs: &Observation<'_>, distance: f64, u: f64, range: f64) -> bo
     }
 }
 
+/// Whether every sonar axis that crosses the corridor of half-width `half`
+/// from the robot's centre to the target (at `distance`, bearing `u`
+/// relative to the heading) echoes nothing before it leaves the corridor.
+/// An echo before the axis even enters it also counts: what lies behind it
+/// is unseen. A reading is taken to lie on its sonar's axis, as the
+/// planner's marks do (docs/PAPER.md M4). `half = 0` checks nothing.
+fn corridor_clear(obs: &Observation<'_>, distance: f64, u: f64, half: f64) -> bool {
+    if half <= 0.0 {
+        return true;
+    }
+    let (sin_u, cos_u) = u.sin_cos();
+    obs.sonars.iter().zip(obs.ranges).all(|(mount, &range)| {
+        // The mount and its axis in the corridor's frame: x toward the target.
+        let x0 = mount.x * cos_u + mount.y * sin_u;
+        let y0 = -mount.x * sin_u + mount.y * cos_u;
+        let (dy, dx) = (mount.heading - u).sin_cos();
+        match slab(x0, dx, 0.0, distance)
+            .zip(slab(y0, dy, -half, half))
+            .map(|((enter_x, exit_x), (enter_y, exit_y))| {
+                (enter_x.max(enter_y).max(0.0), exit_x.min(exit_y))
+            }) {
+            Some((enter, exit)) if enter < exit => range >= exit,
+            _ => true,
+        }
+    })
+}
+
+/// The interval of `s` where `p + s·d` lies in `[lo, hi]` (a slab of the
+/// Liang–Barsky clip), or `None` if the line never does.
+fn slab(p: f64, d: f64, lo: f64, hi: f64) -> Option<(f64, f64)> {
+    if d.abs() < 1e-12 {
+        return (lo..=hi)
+            .contains(&p)
+            .then_some((f64::NEG_INFINITY, f64::INFINITY));
+    }
+    let (a, b) = ((lo - p) / d, (hi - p) / d);
+    Some((a.min(b), a.max(b)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -394,6 +451,69 @@ mod tests {
         assert!(!in_sight(ranges, x, y, 3.0));
     }
 
+    /// At the origin facing +x, whether the corridor to the goal at `(x, y)`
+    /// of half-width `half` is clear.
+    fn corridor(ranges: [f64; 8], x: f64, y: f64, half: f64) -> bool {
+        let obs = Observation {
+            t: 0.0,
+            dt: 0.1,
+            pose: Pose {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+            },
+            goal: Point::new(x, y),
+            ranges: &ranges,
+            sonars: &P3DX_SONARS,
+        };
+        corridor_clear(&obs, x.hypot(y), atan2(y, x), half)
+    }
+
+    #[test]
+    fn the_corridor_is_blocked_by_an_echo_inside_it_and_not_by_one_beyond_its_sides() {
+        assert!(corridor([NO_ECHO; 8], 2.0, 0.0, 0.23));
+        // S2 (+30°, mount y 0.078) leaves the 0.23 m corridor after
+        // (0.23 − 0.078) / sin 30° = 0.304 m: an echo at 0.29 m is inside it.
+        let mut ranges = [NO_ECHO; 8];
+        ranges[2] = 0.29;
+        assert!(
+            in_sight(ranges, 2.0, 0.0, 3.0),
+            "the two rays beside the bearing miss it"
+        );
+        assert!(!corridor(ranges, 2.0, 0.0, 0.23));
+        assert!(
+            corridor(ranges, 2.0, 0.0, 0.0),
+            "half-width 0 checks nothing"
+        );
+        ranges[2] = 0.32;
+        assert!(
+            corridor(ranges, 2.0, 0.0, 0.23),
+            "beyond the corridor's side"
+        );
+        // S3 (+10°, mount y 0.027) crosses the corridor's side after
+        // (0.23 − 0.027) / sin 10° = 1.17 m, before the goal's 2 m.
+        let mut ranges = [NO_ECHO; 8];
+        ranges[3] = 1.2;
+        assert!(corridor(ranges, 2.0, 0.0, 0.23));
+        ranges[3] = 1.1;
+        assert!(!corridor(ranges, 2.0, 0.0, 0.23));
+        // With the goal at 1 m it ends the corridor first: 1 − 0.166 m
+        // along, (1 − 0.166) / cos 10° = 0.85 m along the axis.
+        ranges[3] = 0.86;
+        assert!(corridor(ranges, 1.0, 0.0, 0.23));
+        ranges[3] = 0.84;
+        assert!(!corridor(ranges, 1.0, 0.0, 0.23));
+        // A goal to the left: the corridor turns with it, and S0 (90°) looks
+        // along it.
+        let mut ranges = [NO_ECHO; 8];
+        ranges[0] = 1.0;
+        assert!(!corridor(ranges, 0.0, 2.0, 0.23));
+        assert!(
+            corridor(ranges, 2.0, 0.0, 0.23),
+            "S0 only grazes a corridor ahead"
+        );
+    }
+
     #[test]
     fn a_goal_behind_the_ring_is_never_in_sight() {
         assert!(!in_sight([NO_ECHO; 8], -2.0, 0.0, 3.0));
@@ -405,6 +525,7 @@ mod tests {
     fn the_options_are_off_by_default_and_sight_widens_the_sensing_range() {
         let paper = NavigatorParams::default();
         assert_eq!(paper.switching.sight_range, 0.0);
+        assert_eq!(paper.switching.sight_corridor, 0.0);
         assert_eq!(
             GeneticFuzzy::new(paper).sensing_range(),
             paper.fuzzy.obstacle_range
@@ -418,6 +539,17 @@ mod tests {
         let errors = v.finish().expect_err("5.5 m is beyond the sonars");
         assert!(
             format!("{errors:?}").contains("/switching/sight_range"),
+            "{errors:?}"
+        );
+        let mut v = Validator::default();
+        sight.switching.sight_range = 3.0;
+        sight.switching.sight_corridor = 1.5;
+        sight.validate(&mut v);
+        let errors = v
+            .finish()
+            .expect_err("a 3 m wide corridor is out of bounds");
+        assert!(
+            format!("{errors:?}").contains("/switching/sight_corridor"),
             "{errors:?}"
         );
     }
