@@ -8,8 +8,9 @@
 #   STEPS=sets,validate scripts/tuned_recipe.sh DIR   only some steps
 #
 # Steps: sets (scripts/tuned_sets.py), tune (the two `culdesac tune` runs,
-# about 12 min CPU together), check (the tuned `params` and the tune file's
-# `tuning` block equal the shipped ones; exit 1 if not), select (defaults vs
+# about 12 min CPU together; then THEN_SET's fields are set on the result,
+# into DIR/ID.controller.json), check (the tuned `params`, the tune file's
+# `tuning` block and the fields set equal the shipped ones; exit 1 if not), select (defaults vs
 # tuned on the selection sets), validate (defaults vs tuned on every
 # validation set; select and validate write Markdown and JSON into DIR),
 # ship (write data/tuned/*.json from DIR's tune, select and validate
@@ -37,6 +38,13 @@ CONTROLLERS=(
   'genetic_fuzzy_tuned train_wide {"beam_rays":5} --genes extended --seed 1'
   'genetic_fuzzy_tuned_ray1 train {"beam_rays":1} --seed 5'
 )
+# Fields set on a tuned result after the GA, chosen on the selection sets
+# (docs/TUNING.md, "Echo memory"): the single ray keeps the GA's genome and
+# turns the echo memory on (4 s, 25 degrees); tuning with it on did worse
+# on the selection worlds.
+declare -A THEN_SET=(
+  [genetic_fuzzy_tuned_ray1]='{"memory":{"half_width":0.4363323129985824,"seconds":4}}'
+)
 VALIDATION=val_paper,val_traps,val_barn,val_movingai_room-32-32-4,val_movingai_room-64-64-8,val_movingai_maze-32-32-4,val_movingai_random-32-32-10
 
 has() { [[ ",$STEPS," == *",$1,"* ]]; }
@@ -56,11 +64,18 @@ if has tune; then
   done
 fi
 
+# The controller each step below uses: the tune file, with THEN_SET applied.
+for c in "${CONTROLLERS[@]}"; do
+  read -r id _ _ _ <<<"$c"
+  [ -f "$DIR/$id.tune.json" ] || continue
+  python3 scripts/tuned_ship.py set "$DIR/$id.tune.json" "${THEN_SET[$id]:-}" > "$DIR/$id.controller.json"
+done
+
 if has check; then
   status=0
   for c in "${CONTROLLERS[@]}"; do
     read -r id _ _ _ <<<"$c"
-    python3 scripts/tuned_ship.py check "$DIR/$id.tune.json" "data/tuned/$id.json" || status=1
+    python3 scripts/tuned_ship.py check "$DIR/$id.controller.json" "data/tuned/$id.json" || status=1
   done
   [ $status -eq 0 ] || exit 1
 fi
@@ -74,7 +89,7 @@ for step in select validate; do
     rays=$(python3 -c 'import json, sys; print(json.loads(sys.argv[1])["beam_rays"])' "$robot")
     # shellcheck disable=SC2086
     python3 scripts/tuned_eval.py "$DIR" "$sets" --rays "$rays" --controller genetic_fuzzy \
-      --controller-file "$DIR/$id.tune.json" --seeds "$seeds" --max-steps 20000 \
+      --controller-file "$DIR/$id.controller.json" --seeds "$seeds" --max-steps 20000 \
       --culdesac "$CULDESAC" $THREADS --markdown "$DIR/$id.$step.md" --json "$DIR/$id.$step.json"
   done
 done

@@ -3,17 +3,24 @@
 
     python3 scripts/tuned_ship.py check TUNE_OUT SHIPPED
     python3 scripts/tuned_ship.py ship DIR ID TRAIN ROBOT_JSON TUNE_ARGS COMMIT
+    python3 scripts/tuned_ship.py set TUNE_OUT JSON
 
-`check`: the `params` and the `tuning` block of a `culdesac tune --out`
-file equal the shipped file's `params` and `provenance.tuning`, exactly
+`check`: the `params`, the `tuning` block and the `set` fields of a
+controller file (`set`, below) equal the shipped file's `params`,
+`provenance.tuning` and `provenance.set`, exactly
 (floats compared as parsed, i.e. bit for bit). A field the tune output has
 and the shipped file lacks is reported but allowed: a parameter added to the
 navigator after the recipe ran, at its default. Exit 1 on any difference.
 
-`ship`: writes data/tuned/ID.json from DIR/ID.tune.json (tuned on
+`ship`: writes data/tuned/ID.json from DIR/ID.controller.json (tuned on
 DIR/TRAIN.json, a set of scripts/tuned_sets.py) and the
 DIR/ID.select.json and DIR/ID.validate.json tables of
 scripts/tuned_eval.py, with the provenance `GET /v1/controllers` shows.
+`set`: prints DIR/ID.controller.json, what the recipe evaluates and
+ships: the tune file with the fields of JSON (an object, or empty for none)
+set on its `params` after the GA, and recorded as `set`
+(`provenance.set` when shipped).
+
 Used by scripts/tuned_recipe.sh.
 """
 
@@ -40,6 +47,8 @@ def check(tune_out: str, shipped_path: str) -> int:
     diffs = [d for d in diffs if d[0] not in newer]
     if tuned["tuning"] != shipped["provenance"]["tuning"]:
         diffs.append(("provenance.tuning", tuned["tuning"], shipped["provenance"]["tuning"]))
+    if tuned.get("set") != shipped["provenance"].get("set"):
+        diffs.append(("provenance.set", tuned.get("set"), shipped["provenance"].get("set")))
     if diffs:
         print(f"{shipped_path}: DIFFERS from the recipe's result:", file=sys.stderr)
         for k, x, y in diffs:
@@ -51,7 +60,7 @@ def check(tune_out: str, shipped_path: str) -> int:
 
 
 def ship(d: str, id: str, train: str, robot: str, args: str, commit: str) -> int:
-    tune = json.load(open(f"{d}/{id}.tune.json"))
+    tune = json.load(open(f"{d}/{id}.controller.json"))
     provenance = {
         "recipe": "scripts/tuned_recipe.sh",
         "command": f"culdesac tune --scenarios {train}.json --robot-json '{robot}' {args}".strip(),
@@ -65,6 +74,8 @@ def ship(d: str, id: str, train: str, robot: str, args: str, commit: str) -> int
         "selection": json.load(open(f"{d}/{id}.select.json")),
         "validation": json.load(open(f"{d}/{id}.validate.json")),
     }
+    if "set" in tune:
+        provenance["set"] = tune["set"]
     out = {"id": id, "kind": tune["kind"], "params": tune["params"], "provenance": provenance}
     with open(f"data/tuned/{id}.json", "w") as f:
         json.dump(out, f, indent=2)
@@ -73,7 +84,30 @@ def ship(d: str, id: str, train: str, robot: str, args: str, commit: str) -> int
     return 0
 
 
+def merge(a: dict, b: dict) -> dict:
+    """`a` with `b` over it, nested objects field by field."""
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = merge(a.get(k, {}), v) if isinstance(v, dict) else v
+    return out
+
+
+def set_fields(tune_out: str, fields: str) -> int:
+    """Prints the controller the recipe evaluates and ships: the tune file,
+    with the JSON object `fields` (may be empty) set on its params and
+    recorded as `set`."""
+    tune = json.load(open(tune_out))
+    if fields:
+        over = json.loads(fields)
+        tune["params"] = merge(tune["params"], over)
+        tune["set"] = over
+    print(json.dumps(tune, indent=2))
+    return 0
+
+
 if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "set":
+        sys.exit(set_fields(sys.argv[2], sys.argv[3]))
     if len(sys.argv) == 4 and sys.argv[1] == "check":
         sys.exit(check(sys.argv[2], sys.argv[3]))
     if len(sys.argv) == 8 and sys.argv[1] == "ship":

@@ -87,6 +87,9 @@ pub struct Header {
     pub kind: ControllerKind,
     /// Free lines for the comment (id, source, the culdesac version).
     pub provenance: Vec<String>,
+    /// The navigator's echo memory, when it is on: the ranges the grades
+    /// are computed from are then not the sonars' own (note 1 says how).
+    pub memory: Option<crate::nav::MemoryParams>,
 }
 
 /// The FLL text of the 18-rule controller with these parameters.
@@ -266,6 +269,14 @@ fn comment(out: &mut String, header: &Header, p: &FuzzyParams) {
         lines.push(format!("     S{sonar}: {}", cells.join(" ")));
     }
     lines.push("   and no = 1 - max_i p_i.".into());
+    if let Some(m) = header.memory {
+        lines.push(format!(
+            "   With culdesac's echo memory (docs/PAPER.md N3), d_i is the nearest of S_i's own range and every echo of the last {} s (echoes up to {} m, in world coordinates) within {} rad of S_i's axis, seen from its mount.",
+            num(m.seconds),
+            num(m.range),
+            num(m.half_width)
+        ));
+    }
     lines.push(format!(
         "2. Target-side hysteresis: when |target_angle| > pi - {} and its sign",
         num(p.side_hysteresis)
@@ -414,6 +425,7 @@ mod tests {
             name: "tuned-1".into(),
             kind: ControllerKind::GeneticFuzzy,
             provenance: vec!["id: tuned-1".into()],
+            memory: None,
         };
         let text = export(&header, &FuzzyParams::default());
         assert!(text.contains("Engine: tuned_1\n"));
@@ -431,5 +443,22 @@ mod tests {
         let engine = text.find("Engine:").unwrap();
         assert!(text[..engine].lines().all(|l| l.starts_with('#')));
         assert!(text[..engine].contains("# id: tuned-1\n"));
+        assert!(!text.contains("echo memory"));
+
+        // A navigator with the echo memory says that its ranges are not
+        // the sonars' own.
+        let memory = Header {
+            memory: Some(crate::nav::MemoryParams {
+                seconds: 4.0,
+                ..crate::nav::MemoryParams::default()
+            }),
+            ..header
+        };
+        let text = export(&memory, &FuzzyParams::default());
+        let comment = text[..text.find("Engine:").unwrap()].replace("\n#    ", " ");
+        assert!(
+            comment.contains("echo memory (docs/PAPER.md N3), d_i is the nearest of S_i's own range and every echo of the last 4 s"),
+            "{comment}"
+        );
     }
 }

@@ -457,3 +457,41 @@ fn tune_records_the_extended_genes_and_the_near_contact_penalty_and_resumes_only
     assert_ne!(result.status.code(), Some(0));
     assert!(stderr.contains("/near_contact/weight"), "{stderr}");
 }
+
+#[test]
+fn tune_starts_from_a_base_keeps_its_untuned_fields_and_resumes_only_with_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("base.state.json");
+    let state = state.to_str().unwrap();
+    let base = r#"{"memory": {"seconds": 3}}"#;
+    let file = tune(
+        dir.path(),
+        "base.json",
+        "1",
+        &["--base-json", base, "--state", state],
+    );
+    assert_eq!(file["params"]["memory"]["seconds"], 3.0);
+    assert_eq!(file["tuning"]["base"]["memory"]["seconds"], 3.0);
+    // The base's own training fitness is recorded beside the defaults'.
+    let (base_fitness, defaults) = (
+        file["tuning"]["base_fitness"].as_f64().unwrap(),
+        file["tuning"]["defaults_fitness"].as_f64().unwrap(),
+    );
+    assert!(file["tuning"]["best_fitness"].as_f64().unwrap() >= base_fitness);
+    assert!(defaults.is_finite());
+    // Resuming without it is refused, naming it.
+    let out = dir.path().join("other.json");
+    let mut args = tune_args(out.to_str().unwrap(), "2");
+    args.extend(["--resume", state]);
+    let result = culdesac(&args);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("base parameters: saved Some"), "{stderr}");
+    // A base outside its bounds is refused before any run, at its pointer.
+    let mut args = tune_args(out.to_str().unwrap(), "1");
+    args.extend(["--base-json", r#"{"memory": {"half_width": 2}}"#]);
+    let result = culdesac(&args);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_ne!(result.status.code(), Some(0));
+    assert!(stderr.contains("/base/memory/half_width"), "{stderr}");
+}

@@ -197,10 +197,17 @@ fn the_shipped_parameters_score_their_recorded_training_fitness() {
             t["max_steps"].as_u64().unwrap(),
             NavigatorParams::default(),
         );
+        // Fields the recipe set after the GA (`provenance.set`) are in the
+        // shipped parameters; without them, the parameters are the GA's
+        // winner and score its training fitness.
+        let tuned = match p.get("set") {
+            Some(set) => unset(&shipped.params, set),
+            None => shipped.params,
+        };
         assert_eq!(
-            fitness.score_params(&shipped.params).to_bits(),
+            fitness.score_params(&tuned).to_bits(),
             t["best_fitness"].as_f64().unwrap().to_bits(),
-            "{}: the training fitness of the shipped parameters",
+            "{}: the training fitness of the GA's winner",
             shipped.id
         );
         assert_eq!(
@@ -210,4 +217,27 @@ fn the_shipped_parameters_score_their_recorded_training_fitness() {
             shipped.id
         );
     }
+}
+
+/// `params` with every field named in `set` (a nested object) back at its
+/// default, after checking that `params` holds `set`'s values there.
+fn unset(params: &NavigatorParams, set: &serde_json::Value) -> NavigatorParams {
+    fn walk(at: &mut serde_json::Value, default: &serde_json::Value, set: &serde_json::Value) {
+        for (key, value) in set.as_object().expect("provenance.set is an object") {
+            if value.is_object() {
+                walk(&mut at[key], &default[key], value);
+            } else {
+                assert_eq!(
+                    at[key].as_f64(),
+                    value.as_f64(),
+                    "the shipped {key} is the value set"
+                );
+                at[key] = default[key].clone();
+            }
+        }
+    }
+    let mut at = serde_json::to_value(params).unwrap();
+    let default = serde_json::to_value(NavigatorParams::default()).unwrap();
+    walk(&mut at, &default, set);
+    serde_json::from_value(at).unwrap()
 }

@@ -265,6 +265,7 @@ async fn export_controller(
         name: controller.id.clone(),
         kind: config.kind(),
         provenance,
+        memory: config.memory(),
     };
     let text = crate::fll::export(&header, &config.fuzzy());
     let file_name: String = controller

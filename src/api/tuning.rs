@@ -112,6 +112,12 @@ pub struct TuningRequest {
     /// loses `weight · max(0, 1 − min_clearance / clearance)`.
     #[serde(default)]
     pub near_contact: Option<crate::tuning::NearContact>,
+    /// The parameters to start from (default: `genetic_fuzzy`'s defaults).
+    /// Fields that are not genes keep their values (options such as
+    /// `memory` among them); the genes' values seed the first generation
+    /// and must lie inside the genes' bounds (docs/TUNING.md).
+    #[serde(default)]
+    pub base: Option<crate::nav::NavigatorParams>,
 }
 
 impl TuningRequest {
@@ -137,6 +143,7 @@ impl TuningRequest {
             planner: self.planner.unwrap_or_default(),
             genes: self.genes.unwrap_or_default(),
             near_contact: self.near_contact,
+            base: self.base,
         }
     }
 }

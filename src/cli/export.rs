@@ -77,6 +77,7 @@ pub fn export(args: ExportArgs) -> Result<ExitCode> {
         name,
         kind: config.kind(),
         provenance,
+        memory: config.memory(),
     };
     let text = to_fll(&header, &config.fuzzy());
     match &args.out {

@@ -6,10 +6,12 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use culdesac::ga::StepError;
+use culdesac::nav::NavigatorParams;
 use culdesac::scenario::{Scenario, ScenarioSpec};
 use culdesac::tuning::{
     Algorithm, CmaesSettings, GeneSet, NearContact, TunerState, Tuning, TuningConfig,
 };
+use culdesac::validation::from_json_str;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -78,6 +80,11 @@ pub struct TuneArgs {
     /// Near-contact penalty of a run that touched, 0 to 400 (with --near-contact-clearance).
     #[arg(long, requires = "near_contact_clearance")]
     near_contact_weight: Option<f64>,
+    /// Parameters to start from, as a JSON params object (e.g. '{"memory": {"seconds": 4}}';
+    /// default: the defaults). Fields that are not genes keep these values; the genes' values
+    /// seed the first generation.
+    #[arg(long)]
+    base_json: Option<String>,
 }
 
 /// Reads a JSON file holding one scenario or an array of scenarios.
@@ -139,6 +146,9 @@ struct MadeFrom {
     /// Absent without a near-contact penalty.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     near_contact: Option<NearContact>,
+    /// Absent when the run starts from the defaults.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    base: Option<NavigatorParams>,
 }
 
 impl MadeFrom {
@@ -202,6 +212,11 @@ impl MadeFrom {
             "near-contact penalty",
             format!("{:?}", self.near_contact),
             format!("{:?}", now.near_contact),
+        );
+        field(
+            "base parameters",
+            format!("{:?}", self.base),
+            format!("{:?}", now.base),
         );
         out
     }
@@ -285,6 +300,12 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         (Some(clearance), Some(weight)) => Some(NearContact { clearance, weight }),
         _ => None,
     };
+    let base: Option<NavigatorParams> = args
+        .base_json
+        .as_deref()
+        .map(from_json_str)
+        .transpose()
+        .context("--base-json is not a valid parameters object")?;
     let made_from = MadeFrom {
         algorithm: args.algorithm,
         cmaes: cmaes.clone(),
@@ -297,6 +318,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         planner: args.planner,
         genes: args.genes,
         near_contact,
+        base,
     };
     let config = TuningConfig {
         algorithm: args.algorithm,
@@ -309,6 +331,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         planner: args.planner,
         genes: args.genes,
         near_contact,
+        base,
         ..TuningConfig::default()
     };
     let tuning = Tuning::new(scenarios, &config).context("invalid tuning settings")?;
@@ -347,7 +370,8 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         bar.set_position(state.generation() as u64);
         bar
     });
-    let defaults_score = tuning.fitness.score_params(tuning.fitness.base());
+    let defaults_score = tuning.fitness.score_params(&NavigatorParams::default());
+    let base_score = base.map(|b| tuning.fitness.score_params(&b));
     let never = || false;
     while !tuning.tuner.is_finished(&state) {
         let stats = match tuning
@@ -413,6 +437,10 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     if let Some(nc) = near_contact {
         file["tuning"]["near_contact"] = serde_json::to_value(nc)?;
     }
+    if let (Some(base), Some(score)) = (base, base_score) {
+        file["tuning"]["base"] = serde_json::to_value(base)?;
+        file["tuning"]["base_fitness"] = serde_json::json!(score);
+    }
     if args.algorithm == Algorithm::Cmaes {
         file["tuning"]["algorithm"] = serde_json::json!("cmaes");
         let resolved = config.cmaes_config();
@@ -423,9 +451,10 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         });
     }
     save_json(&args.out, &file)?;
-    super::print_line(
-        &serde_json::json!({"out": args.out, "best_fitness": outcome.best_fitness, "defaults_fitness": defaults_score})
-            .to_string(),
-    )?;
+    let mut line = serde_json::json!({"out": args.out, "best_fitness": outcome.best_fitness, "defaults_fitness": defaults_score});
+    if let Some(score) = base_score {
+        line["base_fitness"] = serde_json::json!(score);
+    }
+    super::print_line(&line.to_string())?;
     Ok(ExitCode::SUCCESS)
 }

@@ -68,6 +68,7 @@ impl WallFollowParams {
         let nav = super::NavigatorParams {
             fuzzy: self.fuzzy,
             switching: self.switching,
+            ..Default::default()
         };
         nav.validate(v);
         v.in_range(self.margin, 0.0, 5.0, "/margin", "margin");
@@ -386,7 +387,11 @@ fn avoider(fuzzy: FuzzyParams) -> super::GeneticFuzzy {
         leave_rule: super::LeaveRule::HeadingOnly,
         ..SwitchingParams::default()
     };
-    super::GeneticFuzzy::new(super::NavigatorParams { fuzzy, switching })
+    super::GeneticFuzzy::new(super::NavigatorParams {
+        fuzzy,
+        switching,
+        ..Default::default()
+    })
 }
 
 impl XuTso {

@@ -15,6 +15,7 @@
 //! virtual target points at the real one again modulo 360° — it loops in the
 //! snail, which is why the counter matters.
 
+use super::memory::{EchoMemory, MemoryParams};
 use super::wall_follow::{ShiftBearings, desired_bearing, shift_toward, wall_side};
 use super::{Controller, Decision, Mode, Observation, Telemetry};
 use crate::fuzzy::{Flc, FuzzyParams};
@@ -157,6 +158,9 @@ pub struct NavigatorParams {
     pub fuzzy: FuzzyParams,
     /// The target switch.
     pub switching: SwitchingParams,
+    /// Option (not the paper's; off by default): remembered echoes read
+    /// back as ranges (`nav::memory`, docs/PAPER.md N3).
+    pub memory: MemoryParams,
 }
 
 impl NavigatorParams {
@@ -180,6 +184,7 @@ impl NavigatorParams {
             "/switching/sight_corridor",
             "sight_corridor",
         );
+        self.memory.validate(v, "/memory");
     }
 }
 
@@ -189,6 +194,7 @@ pub struct GeneticFuzzy {
     p: SwitchingParams,
     bearings: ShiftBearings,
     flc: Flc,
+    memory: Option<EchoMemory>,
     mode: Mode,
     sense: i8,
     delta: f64,
@@ -210,6 +216,10 @@ impl GeneticFuzzy {
             p: params.switching,
             bearings: params.switching.bearings(),
             flc: Flc::new(params.fuzzy),
+            memory: params
+                .memory
+                .is_on()
+                .then(|| EchoMemory::new(params.memory)),
             mode: Mode::Real,
             sense: 0,
             delta: 0.0,
@@ -226,7 +236,12 @@ impl GeneticFuzzy {
 
 impl Controller for GeneticFuzzy {
     fn sensing_range(&self) -> f64 {
-        self.flc.params().obstacle_range.max(self.p.sight_range)
+        let memory = self.memory.as_ref().map_or(0.0, EchoMemory::range);
+        self.flc
+            .params()
+            .obstacle_range
+            .max(self.p.sight_range)
+            .max(memory)
     }
 
     fn decide(&mut self, obs: &Observation<'_>) -> Decision {
@@ -238,7 +253,13 @@ impl Controller for GeneticFuzzy {
         self.prev_heading = Some(heading);
         let real_bearing = atan2(obs.goal.y - obs.pose.y, obs.goal.x - obs.pose.x);
         let goal_distance = (obs.goal - obs.pose.position()).norm();
-        let g = self.flc.grades(obs.ranges);
+        let g = match &mut self.memory {
+            Some(memory) => {
+                let clip = self.flc.params().obstacle_range;
+                self.flc.grades(&memory.read(obs, clip))
+            }
+            None => self.flc.grades(obs.ranges),
+        };
         let u_real = wrap_angle(real_bearing - heading);
 
         if self.mode == Mode::Real && obs.t - self.left_at >= p.retrigger_cooldown {

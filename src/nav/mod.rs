@@ -9,6 +9,7 @@
 
 pub mod baselines;
 mod genetic_fuzzy;
+pub mod memory;
 mod pure_fuzzy;
 pub mod wall_follow;
 
@@ -16,6 +17,7 @@ pub use baselines::{Leave, WallFollowParams, WallFollower, XuTso, XuTsoParams};
 pub use genetic_fuzzy::{
     GeneticFuzzy, LeaveRule, MAX_SIGHT_RANGE, NavigatorParams, SWITCHING_BOUNDS, SwitchingParams,
 };
+pub use memory::MemoryParams;
 pub use pure_fuzzy::{PureFuzzy, PureFuzzyParams};
 
 use crate::fuzzy::Grades;
@@ -308,6 +310,19 @@ impl ControllerConfig {
             | ControllerConfig::Bug1(p) => p.fuzzy,
             ControllerConfig::XuTso(p) => p.fuzzy,
         }
+    }
+
+    /// The echo memory of the navigator kinds, when it is on (`nav::memory`).
+    pub fn memory(&self) -> Option<MemoryParams> {
+        match self {
+            ControllerConfig::GeneticFuzzy(p)
+            | ControllerConfig::HeadingOnly(p)
+            | ControllerConfig::BinaryGrades(p)
+            | ControllerConfig::GeneticFuzzyTuned(p)
+            | ControllerConfig::GeneticFuzzyTunedRay1(p) => Some(p.memory),
+            _ => None,
+        }
+        .filter(MemoryParams::is_on)
     }
 
     /// The complete parameters as JSON.

@@ -164,6 +164,13 @@ pub struct TuningConfig {
     /// [`fitness`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub near_contact: Option<NearContact>,
+    /// The parameters the run starts from (default: `genetic_fuzzy`'s, the
+    /// paper's): every field that is not a gene keeps its value here — the
+    /// options such as `memory` among them — and the genes' values are the
+    /// GA's first individual (CMA-ES's initial mean), so they must lie
+    /// inside the genes' bounds. Left out when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<NavigatorParams>,
 }
 
 fn default_population() -> usize {
@@ -192,6 +199,7 @@ impl Default for TuningConfig {
             planner: crate::plan::PlannerSpec::None,
             genes: GeneSet::Paper,
             near_contact: None,
+            base: None,
         }
     }
 }
@@ -339,6 +347,18 @@ impl TuningConfig {
         if let Some(nc) = &self.near_contact {
             nc.validate(&mut v, "/near_contact");
         }
+        if let Some(base) = &self.base {
+            let mut own = Validator::new();
+            base.validate(&mut own);
+            let checked = own
+                .finish()
+                .and_then(|()| to_genome_of(base, self.genes).map(|_| ()));
+            if let Err(e) = checked {
+                for f in e.under("/base").0 {
+                    v.error(f.pointer, f.message);
+                }
+            }
+        }
         let episodes = self.episodes(scenario_count);
         v.check(
             episodes <= MAX_EPISODES,
@@ -360,8 +380,8 @@ pub struct Tuning {
 }
 
 impl Tuning {
-    /// Validates `config` and prepares the run. Untuned parameters are the
-    /// defaults. The scenario count is checked against the loosest bound,
+    /// Validates `config` and prepares the run. Untuned parameters are
+    /// `config.base`'s (the defaults without one). The scenario count is checked against the loosest bound,
     /// [`MAX_LOCAL_SCENARIOS`]; the service checks its own at submission.
     pub fn new(
         scenarios: Vec<Scenario>,
@@ -385,7 +405,7 @@ impl Tuning {
             scenarios,
             config.episode_seeds(),
             config.max_steps(),
-            NavigatorParams::default(),
+            config.base.unwrap_or_default(),
         )
         .with_planner(config.planner)
         .with_genes(config.genes)
@@ -393,10 +413,10 @@ impl Tuning {
         Ok(Tuning { tuner, fitness })
     }
 
-    /// The initial state, starting from the default parameters: the GA's
-    /// first individual, CMA-ES's initial mean (evaluated in generation 0).
-    /// Either way a tuned controller never scores below the defaults on the
-    /// training set.
+    /// The initial state, starting from the base parameters (the defaults
+    /// without `base`): the GA's first individual, CMA-ES's initial mean
+    /// (evaluated in generation 0). Either way a tuned controller never
+    /// scores below its base on the training set.
     pub fn initial_state(&self) -> TunerState {
         let defaults = to_genome_of(self.fitness.base(), self.fitness.genes())
             .expect("the defaults lie inside the genes' bounds");
@@ -446,5 +466,52 @@ mod tests {
             pointer(config.validate(0, MAX_LOCAL_SCENARIOS).unwrap_err()),
             "/scenarios"
         );
+    }
+
+    #[test]
+    fn a_base_keeps_its_untuned_fields_and_seeds_the_first_generation() {
+        let mut base = NavigatorParams::default();
+        base.memory.seconds = 4.0;
+        base.fuzzy.steer_side = crate::geometry::deg(70.0);
+        let config = TuningConfig {
+            population: 4,
+            generations: 1,
+            base: Some(base),
+            ..TuningConfig::default()
+        };
+        let scenarios = vec![crate::builtin::builtin("u").unwrap().build().unwrap()];
+        let tuning = Tuning::new(scenarios, &config).unwrap();
+        let TunerState::Ga(state) = tuning.initial_state() else {
+            panic!("the GA")
+        };
+        let first = tuning.params(&state.population[0]);
+        assert_eq!(first, base, "the first individual is the base");
+        let other = tuning.params(&state.population[1]);
+        assert_eq!(other.memory, base.memory, "an untuned field");
+        assert_ne!(other.fuzzy, base.fuzzy);
+
+        // A base outside the genes' bounds (steer_side: 45–90°) or its own
+        // is refused at its pointer.
+        let mut outside = base;
+        outside.fuzzy.steer_side = crate::geometry::deg(30.0);
+        outside.memory.half_width = 1.0;
+        let config = TuningConfig {
+            base: Some(outside),
+            ..TuningConfig::default()
+        };
+        let errors = config.validate(1, MAX_SCENARIOS).unwrap_err();
+        let pointers: Vec<&str> = errors.0.iter().map(|e| e.pointer.as_str()).collect();
+        assert_eq!(
+            pointers,
+            ["/base/memory/half_width"],
+            "its own bounds first"
+        );
+        outside.memory.half_width = 0.2;
+        let config = TuningConfig {
+            base: Some(outside),
+            ..TuningConfig::default()
+        };
+        let errors = config.validate(1, MAX_SCENARIOS).unwrap_err();
+        assert_eq!(errors.0[0].pointer, "/base/fuzzy/steer_side");
     }
 }

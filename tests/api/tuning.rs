@@ -399,3 +399,40 @@ async fn the_extended_genes_and_the_near_contact_penalty_are_options_validated_a
     assert!((0.30..=0.80).contains(&clip), "{clip}");
     app.stop().await;
 }
+
+#[tokio::test]
+async fn a_base_sets_the_untuned_fields_and_is_validated_at_its_pointers() {
+    let app = spawn_app().await;
+    let mut request = small_tuning(5);
+    request["base"] = json!({"memory": {"seconds": 12.0}, "fuzzy": {"steer_side": 0.5}});
+    let body = assert_problem(app.post_json("/v1/tuning-jobs", &request).await, 422).await;
+    assert_eq!(
+        body["errors"][0]["pointer"], "/base/memory/seconds",
+        "{body}"
+    );
+    // Inside its own bounds but outside the genes' (steer_side 45–90°).
+    request["base"] = json!({"fuzzy": {"steer_side": 0.5}});
+    let body = assert_problem(app.post_json("/v1/tuning-jobs", &request).await, 422).await;
+    assert_eq!(
+        body["errors"][0]["pointer"], "/base/fuzzy/steer_side",
+        "{body}"
+    );
+    request["base"] = json!({"memorie": {}});
+    assert_problem(app.post_json("/v1/tuning-jobs", &request).await, 422).await;
+
+    // The echo memory is not a gene: the tuned controller keeps the base's.
+    let memory = json!({"seconds": 4.0, "range": 1.0, "half_width": 0.4});
+    request["base"] = json!({"memory": memory});
+    let id = submit(&app, &request).await;
+    let job = app.wait_finished(&format!("/v1/tuning-jobs/{id}")).await;
+    assert_eq!(job["status"], "completed", "{job}");
+    assert_eq!(job["config"]["base"]["memory"], memory);
+    let controller = app
+        .get_json(&format!(
+            "/v1/controllers/{}",
+            job["controller_id"].as_str().unwrap()
+        ))
+        .await;
+    assert_eq!(controller["params"]["memory"], memory);
+    app.stop().await;
+}
