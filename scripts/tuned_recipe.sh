@@ -75,7 +75,8 @@ if has check; then
   status=0
   for c in "${CONTROLLERS[@]}"; do
     read -r id _ _ _ <<<"$c"
-    python3 scripts/tuned_ship.py check "$DIR/$id.controller.json" "data/tuned/$id.json" || status=1
+    python3 scripts/tuned_ship.py check "$DIR/$id.controller.json" "data/tuned/$id.json" \
+      "${THEN_SET[$id]:-}" || status=1
   done
   [ $status -eq 0 ] || exit 1
 fi
@@ -98,6 +99,7 @@ if has ship; then
   : "${COMMIT:?set COMMIT to the commit the recipe ran at}"
   for c in "${CONTROLLERS[@]}"; do
     read -r id train robot options <<<"$c"
-    python3 scripts/tuned_ship.py ship "$DIR" "$id" "$train" "$robot" "${TUNE_ARGS[*]} $options" "$COMMIT"
+    python3 scripts/tuned_ship.py ship "$DIR" "$id" "$train" "$robot" "${TUNE_ARGS[*]} $options" "$COMMIT" \
+      "${THEN_SET[$id]:-}"
   done
 fi

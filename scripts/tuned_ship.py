@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 """Write or check a shipped tuned controller (data/tuned/ID.json).
 
-    python3 scripts/tuned_ship.py check TUNE_OUT SHIPPED
-    python3 scripts/tuned_ship.py ship DIR ID TRAIN ROBOT_JSON TUNE_ARGS COMMIT
-    python3 scripts/tuned_ship.py set TUNE_OUT JSON
+    python3 scripts/tuned_ship.py check CONTROLLER SHIPPED [SET_JSON]
+    python3 scripts/tuned_ship.py ship DIR ID TRAIN ROBOT_JSON TUNE_ARGS COMMIT [SET_JSON]
+    python3 scripts/tuned_ship.py set TUNE_OUT SET_JSON
 
-`check`: the `params`, the `tuning` block and the `set` fields of a
-controller file (`set`, below) equal the shipped file's `params`,
-`provenance.tuning` and `provenance.set`, exactly
+`check`: the `params` and the `tuning` block of a controller file
+(`set`, below) and the fields SET_JSON set equal the shipped file's
+`params`, `provenance.tuning` and `provenance.set`, exactly
 (floats compared as parsed, i.e. bit for bit). A field the tune output has
 and the shipped file lacks is reported but allowed: a parameter added to the
 navigator after the recipe ran, at its default. Exit 1 on any difference.
@@ -17,9 +17,9 @@ DIR/TRAIN.json, a set of scripts/tuned_sets.py) and the
 DIR/ID.select.json and DIR/ID.validate.json tables of
 scripts/tuned_eval.py, with the provenance `GET /v1/controllers` shows.
 `set`: prints DIR/ID.controller.json, what the recipe evaluates and
-ships: the tune file with the fields of JSON (an object, or empty for none)
-set on its `params` after the GA, and recorded as `set`
-(`provenance.set` when shipped).
+ships: the tune file with the fields of SET_JSON (an object, or empty for
+none) set on its `params` after the GA; `ship` records them as
+`provenance.set`.
 
 Used by scripts/tuned_recipe.sh.
 """
@@ -38,8 +38,10 @@ def flat(d, at=""):
     return out
 
 
-def check(tune_out: str, shipped_path: str) -> int:
+def check(tune_out: str, shipped_path: str, fields: str = "") -> int:
     tuned = json.load(open(tune_out))
+    if fields:
+        tuned["set"] = json.loads(fields)
     shipped = json.load(open(shipped_path))
     a, b = flat(tuned["params"]), flat(shipped["params"])
     diffs = [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
@@ -59,7 +61,7 @@ def check(tune_out: str, shipped_path: str) -> int:
     return 0
 
 
-def ship(d: str, id: str, train: str, robot: str, args: str, commit: str) -> int:
+def ship(d: str, id: str, train: str, robot: str, args: str, commit: str, fields: str = "") -> int:
     tune = json.load(open(f"{d}/{id}.controller.json"))
     provenance = {
         "recipe": "scripts/tuned_recipe.sh",
@@ -74,8 +76,8 @@ def ship(d: str, id: str, train: str, robot: str, args: str, commit: str) -> int
         "selection": json.load(open(f"{d}/{id}.select.json")),
         "validation": json.load(open(f"{d}/{id}.validate.json")),
     }
-    if "set" in tune:
-        provenance["set"] = tune["set"]
+    if fields:
+        provenance["set"] = json.loads(fields)
     out = {"id": id, "kind": tune["kind"], "params": tune["params"], "provenance": provenance}
     with open(f"data/tuned/{id}.json", "w") as f:
         json.dump(out, f, indent=2)
@@ -94,13 +96,10 @@ def merge(a: dict, b: dict) -> dict:
 
 def set_fields(tune_out: str, fields: str) -> int:
     """Prints the controller the recipe evaluates and ships: the tune file,
-    with the JSON object `fields` (may be empty) set on its params and
-    recorded as `set`."""
+    with the JSON object `fields` (may be empty) set on its params."""
     tune = json.load(open(tune_out))
     if fields:
-        over = json.loads(fields)
-        tune["params"] = merge(tune["params"], over)
-        tune["set"] = over
+        tune["params"] = merge(tune["params"], json.loads(fields))
     print(json.dumps(tune, indent=2))
     return 0
 
@@ -108,8 +107,8 @@ def set_fields(tune_out: str, fields: str) -> int:
 if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] == "set":
         sys.exit(set_fields(sys.argv[2], sys.argv[3]))
-    if len(sys.argv) == 4 and sys.argv[1] == "check":
-        sys.exit(check(sys.argv[2], sys.argv[3]))
-    if len(sys.argv) == 8 and sys.argv[1] == "ship":
+    if len(sys.argv) in (4, 5) and sys.argv[1] == "check":
+        sys.exit(check(*sys.argv[2:]))
+    if len(sys.argv) in (8, 9) and sys.argv[1] == "ship":
         sys.exit(ship(*sys.argv[2:]))
     sys.exit(__doc__)
