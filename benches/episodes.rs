@@ -12,7 +12,9 @@
 //!   copied into the repository), whatever its outcome, capped at 20 000 steps;
 //!
 //! each with both sonar models: `ray1` (one ray per sonar, MobileSim) and
-//! `cone5` (the default 5-ray 15° cone, Stage).
+//! `cone5` (the default 5-ray 15° cone, Stage). The BARN map also runs the
+//! shipped tuned controllers on their own sonar models (`ray1-tuned`, whose
+//! echo memory is on, and `cone5-tuned`): what a tuned step costs.
 //!
 //! A `micro` group times one `Senses::sense` call and one `Flc::infer` call.
 //!
@@ -22,7 +24,7 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use culdesac::builtin;
 use culdesac::fuzzy::{Flc, FuzzyParams};
-use culdesac::nav::ControllerConfig;
+use culdesac::nav::{ControllerConfig, ControllerKind, ControllerSpec};
 use culdesac::robot::RobotSpec;
 use culdesac::scenario::{GoalSpec, Scenario, ScenarioSpec, StartSpec};
 use culdesac::sim::{DEFAULT_MAX_STEPS, Sample, Senses, run_episode};
@@ -122,9 +124,15 @@ fn barn_scenario(dir: &Path, name: &str) -> Result<ScenarioSpec, String> {
 }
 
 /// Registers one whole-episode benchmark with its step count as throughput.
-fn bench_episode(c: &mut Criterion, group: &str, label: &str, spec: &ScenarioSpec, max_steps: u64) {
+fn bench_episode(
+    c: &mut Criterion,
+    group: &str,
+    label: &str,
+    spec: &ScenarioSpec,
+    max_steps: u64,
+    controller: &ControllerConfig,
+) {
     let scenario: Scenario = spec.build().unwrap_or_else(|e| panic!("{label}: {e}"));
-    let controller = ControllerConfig::default();
     let report = run_episode(
         &scenario,
         controller.instantiate().as_mut(),
@@ -165,6 +173,7 @@ fn paper_worlds(c: &mut Criterion) {
                 &format!("{name}/{sonar}"),
                 &spec,
                 DEFAULT_MAX_STEPS,
+                &ControllerConfig::default(),
             );
         }
     }
@@ -192,6 +201,23 @@ fn barn(c: &mut Criterion) {
                 &format!("{map}/{sonar}"),
                 &spec,
                 BARN_MAX_STEPS,
+                &ControllerConfig::default(),
+            );
+        }
+        for (sonar, rays, kind) in [
+            ("ray1", Some(1), ControllerKind::GeneticFuzzyTunedRay1),
+            ("cone5", None, ControllerKind::GeneticFuzzyTuned),
+        ] {
+            let tuned = ControllerSpec { kind, params: None }
+                .build()
+                .expect("a shipped controller");
+            bench_episode(
+                c,
+                "episode",
+                &format!("{map}/{sonar}-tuned"),
+                &with_sonar(spec.clone(), rays),
+                BARN_MAX_STEPS,
+                &tuned,
             );
         }
     }
