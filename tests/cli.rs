@@ -125,6 +125,17 @@ fn tune(dir: &Path, name: &str, generations: &str, extra: &[&str]) -> serde_json
     serde_json::from_str(&std::fs::read_to_string(out_file).unwrap()).unwrap()
 }
 
+/// Runs `tune_args(out, generations)` resumed from `state`, asserts that it
+/// is refused (exit 2), and returns its stderr.
+fn resume_refused(out: &Path, generations: &str, state: &str) -> String {
+    let mut args = tune_args(out.to_str().unwrap(), generations);
+    args.extend(["--resume", state]);
+    let result = culdesac(&args);
+    let stderr = String::from_utf8_lossy(&result.stderr).into_owned();
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    stderr
+}
+
 /// The paper worlds `tune` (above) never sees: it trains on `u` and `corner`.
 const UNSEEN: &str = "open,loop,recursive-u,snail,dead-end,convex-concave,long-wall";
 
@@ -247,12 +258,7 @@ fn a_cmaes_tune_resumed_from_its_saved_state_ends_where_an_uninterrupted_run_doe
     assert_eq!(full["tuning"]["cmaes"]["mu"], 3);
 
     // The CMA-ES state is not resumed as a GA run.
-    let out = dir.path().join("ga.json");
-    let mut args = tune_args(out.to_str().unwrap(), "4");
-    args.extend(["--resume", state_arg]);
-    let result = culdesac(&args);
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    let stderr = resume_refused(&dir.path().join("ga.json"), "4", state_arg);
     assert!(
         stderr.contains("algorithm: saved cmaes, given ga"),
         "{stderr}"
@@ -431,11 +437,7 @@ fn tune_records_the_extended_genes_and_the_near_contact_penalty_and_resumes_only
     assert!((0.30..=0.80).contains(&clip), "{clip}");
     // Resuming without the options is refused, naming both.
     let out = dir.path().join("other.json");
-    let mut args = tune_args(out.to_str().unwrap(), "2");
-    args.extend(["--resume", state]);
-    let result = culdesac(&args);
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    let stderr = resume_refused(&out, "2", state);
     assert!(
         stderr.contains("genes: saved extended, given paper"),
         "{stderr}"
@@ -481,11 +483,7 @@ fn tune_starts_from_a_base_keeps_its_untuned_fields_and_resumes_only_with_it() {
     assert!(defaults.is_finite());
     // Resuming without it is refused, naming it.
     let out = dir.path().join("other.json");
-    let mut args = tune_args(out.to_str().unwrap(), "2");
-    args.extend(["--resume", state]);
-    let result = culdesac(&args);
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    let stderr = resume_refused(&out, "2", state);
     assert!(stderr.contains("base parameters: saved Some"), "{stderr}");
     // A base outside its bounds is refused before any run, at its pointer.
     let mut args = tune_args(out.to_str().unwrap(), "1");

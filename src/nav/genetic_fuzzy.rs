@@ -419,9 +419,9 @@ mod tests {
 
     const NO_ECHO: f64 = f64::INFINITY;
 
-    /// At the origin facing +x, the goal at `(x, y)`.
-    fn in_sight(ranges: [f64; 8], x: f64, y: f64, range: f64) -> bool {
-        let obs = Observation {
+    /// The robot at the origin facing +x with these readings, the goal at `(x, y)`.
+    fn at_origin(ranges: &[f64; 8], x: f64, y: f64) -> Observation<'_> {
+        Observation {
             t: 0.0,
             dt: 0.1,
             pose: Pose {
@@ -430,11 +430,14 @@ mod tests {
                 theta: 0.0,
             },
             goal: Point::new(x, y),
-            ranges: &ranges,
+            ranges,
             sonars: &P3DX_SONARS,
-        };
-        let distance = x.hypot(y);
-        in_sight_of(&obs, distance, range)
+        }
+    }
+
+    /// At the origin facing +x, the goal at `(x, y)`.
+    fn in_sight(ranges: [f64; 8], x: f64, y: f64, range: f64) -> bool {
+        in_sight_of(&at_origin(&ranges, x, y), x.hypot(y), range)
     }
 
     fn in_sight_of(obs: &Observation<'_>, distance: f64, range: f64) -> bool {
@@ -475,19 +478,7 @@ mod tests {
     /// At the origin facing +x, whether the corridor to the goal at `(x, y)`
     /// of half-width `half` is clear.
     fn corridor(ranges: [f64; 8], x: f64, y: f64, half: f64) -> bool {
-        let obs = Observation {
-            t: 0.0,
-            dt: 0.1,
-            pose: Pose {
-                x: 0.0,
-                y: 0.0,
-                theta: 0.0,
-            },
-            goal: Point::new(x, y),
-            ranges: &ranges,
-            sonars: &P3DX_SONARS,
-        };
-        corridor_clear(&obs, x.hypot(y), atan2(y, x), half)
+        corridor_clear(&at_origin(&ranges, x, y), x.hypot(y), atan2(y, x), half)
     }
 
     #[test]
