@@ -90,7 +90,8 @@ def merge(a: dict, b: dict) -> dict:
     """`a` with `b` over it, nested objects field by field."""
     out = dict(a)
     for k, v in b.items():
-        out[k] = merge(a.get(k, {}), v) if isinstance(v, dict) else v
+        under = a.get(k) if isinstance(a.get(k), dict) else {}
+        out[k] = merge(under, v) if isinstance(v, dict) else v
     return out
 
 

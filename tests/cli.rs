@@ -480,7 +480,7 @@ fn tune_starts_from_a_base_keeps_its_untuned_fields_and_resumes_only_with_it() {
         file["tuning"]["defaults_fitness"].as_f64().unwrap(),
     );
     assert!(file["tuning"]["best_fitness"].as_f64().unwrap() >= base_fitness);
-    assert!(defaults.is_finite());
+    assert_ne!(base_fitness, defaults, "the memory changes the runs");
     // Resuming without it is refused, naming it.
     let out = dir.path().join("other.json");
     let stderr = resume_refused(&out, "2", state);

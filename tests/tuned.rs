@@ -227,11 +227,10 @@ fn unset(params: &NavigatorParams, set: &serde_json::Value) -> NavigatorParams {
             if value.is_object() {
                 walk(&mut at[key], &default[key], value);
             } else {
-                assert_eq!(
-                    at[key].as_f64(),
-                    value.as_f64(),
-                    "the shipped {key} is the value set"
-                );
+                match (at[key].as_f64(), value.as_f64()) {
+                    (Some(shipped), Some(set)) => assert_eq!(shipped, set, "{key}"),
+                    _ => assert_eq!(at[key], *value, "{key}"),
+                }
                 at[key] = default[key].clone();
             }
         }

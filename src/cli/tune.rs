@@ -305,7 +305,9 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         .as_deref()
         .map(from_json_str)
         .transpose()
-        .context("--base-json is not a valid parameters object")?;
+        .context("--base-json is not a valid parameters object")?
+        // The defaults given as a base are no base: the run is the same.
+        .filter(|b| *b != NavigatorParams::default());
     let made_from = MadeFrom {
         algorithm: args.algorithm,
         cmaes: cmaes.clone(),

@@ -19,7 +19,7 @@ use super::memory::{EchoMemory, MemoryParams};
 use super::wall_follow::{ShiftBearings, desired_bearing, shift_toward, wall_side};
 use super::{Controller, Decision, Mode, Observation, Telemetry};
 use crate::fuzzy::{Flc, FuzzyParams};
-use crate::geometry::{atan2, deg, wrap_angle};
+use crate::geometry::{atan2, deg, sin_cos, wrap_angle};
 use crate::validation::Validator;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -382,12 +382,12 @@ fn corridor_clear(obs: &Observation<'_>, distance: f64, u: f64, half: f64) -> bo
     if half <= 0.0 {
         return true;
     }
-    let (sin_u, cos_u) = u.sin_cos();
+    let (sin_u, cos_u) = sin_cos(u);
     obs.sonars.iter().zip(obs.ranges).all(|(mount, &range)| {
         // The mount and its axis in the corridor's frame: x toward the target.
         let x0 = mount.x * cos_u + mount.y * sin_u;
         let y0 = -mount.x * sin_u + mount.y * cos_u;
-        let (dy, dx) = (mount.heading - u).sin_cos();
+        let (dy, dx) = sin_cos(mount.heading - u);
         match slab(x0, dx, 0.0, distance)
             .zip(slab(y0, dy, -half, half))
             .map(|((enter_x, exit_x), (enter_y, exit_y))| {
@@ -431,6 +431,7 @@ mod tests {
             },
             goal: Point::new(x, y),
             ranges,
+            fresh: &[true; 8],
             sonars: &P3DX_SONARS,
         }
     }

@@ -20,7 +20,7 @@
 //! about it changes (docs/PAPER.md N3).
 
 use super::Observation;
-use crate::geometry::{Point, deg};
+use crate::geometry::{Point, deg, sin_cos};
 use crate::robot::SONAR_COUNT;
 use crate::validation::Validator;
 use serde::{Deserialize, Serialize};
@@ -30,6 +30,11 @@ use utoipa::ToSchema;
 /// Longest memory, seconds.
 pub const MAX_MEMORY_SECONDS: f64 = 10.0;
 
+/// Most echoes kept; beyond it the oldest go first. Eight a cycle for
+/// 10 s at 0.1 s is 800; a shorter control period would keep more, and
+/// the scan of the kept points is the memory's whole cost.
+pub const MAX_MEMORY_POINTS: usize = 1024;
+
 /// The echo memory's parameters. `seconds = 0` (the default) is off and
 /// keeps the paper's navigator exactly.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -38,7 +43,8 @@ pub struct MemoryParams {
     /// How long an echo is remembered, seconds (0 = off; at most 10).
     pub seconds: f64,
     /// Echoes up to this far from their sonar are remembered, metres
-    /// (1 m; 0.1 to 5). The sonars read out to it while the memory is on.
+    /// (1 m; 0.1 to 5). The sonars read out to it (or to the robot's
+    /// `max_range`, if nearer) while the memory is on.
     pub range: f64,
     /// A remembered echo counts for a sonar within this angle either side
     /// of its axis, radians (10°; 0 to 45°).
@@ -97,7 +103,7 @@ impl EchoMemory {
     pub fn new(p: MemoryParams) -> Self {
         EchoMemory {
             p,
-            cos_half_width: p.half_width.cos(),
+            cos_half_width: sin_cos(p.half_width).1,
             points: VecDeque::new(),
             near: Vec::new(),
         }
@@ -114,7 +120,7 @@ impl EchoMemory {
     /// fuzzy controller's `obstacle_range`: a point beyond it changes no
     /// grade, so it is not looked for).
     pub fn read(&mut self, obs: &Observation<'_>, clip: f64) -> [f64; SONAR_COUNT] {
-        let (sin, cos) = obs.pose.theta.sin_cos();
+        let (sin, cos) = sin_cos(obs.pose.theta);
         let mut mounts = [(Point::origin(), (0.0, 0.0)); SONAR_COUNT];
         let mut reach: f64 = 0.0;
         for (slot, mount) in mounts.iter_mut().zip(obs.sonars) {
@@ -122,20 +128,23 @@ impl EchoMemory {
                 obs.pose.x + mount.x * cos - mount.y * sin,
                 obs.pose.y + mount.x * sin + mount.y * cos,
             );
-            let (s, c) = (obs.pose.theta + mount.heading).sin_cos();
+            let (s, c) = sin_cos(obs.pose.theta + mount.heading);
             *slot = (at, (c, s));
-            reach = reach.max(mount.x.hypot(mount.y));
+            reach = reach.max((mount.x * mount.x + mount.y * mount.y).sqrt());
         }
-        for (&(at, (c, s)), &r) in mounts.iter().zip(obs.ranges) {
-            if r <= self.p.range {
+        for ((&(at, (c, s)), &r), &fresh) in mounts.iter().zip(obs.ranges).zip(obs.fresh) {
+            // A held reading (round-robin firing) was seen from an earlier
+            // pose: it is remembered already, where it was measured.
+            if fresh && r <= self.p.range {
                 self.points
                     .push_back((obs.t, Point::new(at.x + r * c, at.y + r * s)));
             }
         }
-        while self
-            .points
-            .front()
-            .is_some_and(|&(seen, _)| obs.t - seen > self.p.seconds)
+        while self.points.len() > MAX_MEMORY_POINTS
+            || self
+                .points
+                .front()
+                .is_some_and(|&(seen, _)| obs.t - seen > self.p.seconds)
         {
             self.points.pop_front();
         }
@@ -185,6 +194,17 @@ mod tests {
 
     /// Reads the memory at time `t` with the robot at `(x, 0)` facing +x.
     fn read(memory: &mut EchoMemory, t: f64, x: f64, ranges: [f64; SONAR_COUNT]) -> [f64; 8] {
+        read_fresh(memory, t, x, ranges, [true; SONAR_COUNT])
+    }
+
+    /// [`read`] with only the `fresh` readings measured this cycle.
+    fn read_fresh(
+        memory: &mut EchoMemory,
+        t: f64,
+        x: f64,
+        ranges: [f64; SONAR_COUNT],
+        fresh: [bool; SONAR_COUNT],
+    ) -> [f64; 8] {
         memory.read(
             &Observation {
                 t,
@@ -196,6 +216,7 @@ mod tests {
                 },
                 goal: Point::new(10.0, 0.0),
                 ranges: &ranges,
+                fresh: &fresh,
                 sonars: &P3DX_SONARS,
             },
             CLIP,
@@ -259,6 +280,21 @@ mod tests {
         let gone = read(&mut memory, 2.1, 0.0, NONE);
         assert_eq!(gone, NONE);
         assert!(memory.points.is_empty());
+    }
+
+    #[test]
+    fn a_held_reading_is_not_remembered_again_from_the_new_pose() {
+        let mut memory = EchoMemory::new(on());
+        let mut ranges = NONE;
+        ranges[3] = 0.9;
+        read(&mut memory, 0.0, 0.0, ranges);
+        // Round-robin: S3 did not fire this cycle and holds its 0.9 m; the
+        // robot has moved 0.5 m, so storing it again would put a phantom
+        // post 0.5 m beyond the real one.
+        let mut fresh = [true; SONAR_COUNT];
+        fresh[3] = false;
+        read_fresh(&mut memory, 0.1, 0.5, ranges, fresh);
+        assert_eq!(memory.points.len(), 1, "only the measured echo");
     }
 
     #[test]

@@ -40,6 +40,9 @@ pub struct Observation<'a> {
     pub goal: Point,
     /// The eight sonar ranges, metres; `f64::INFINITY` is no echo.
     pub ranges: &'a [f64; SONAR_COUNT],
+    /// Which of `ranges` were measured this cycle: all of them, unless the
+    /// robot fires its sonars round-robin and holds the others' last readings.
+    pub fresh: &'a [bool; SONAR_COUNT],
     /// Where the sonars sit and look (the robot's ring).
     pub sonars: &'a [SonarMount; SONAR_COUNT],
 }

@@ -52,6 +52,8 @@ pub struct Senses {
     gathered_at: Option<Point>,
     round_robin: Option<RoundRobin>,
     ranges: [f64; SONAR_COUNT],
+    /// Which sonars the last cycle fired.
+    fired: [bool; SONAR_COUNT],
 }
 
 /// A gathered primitive, ready for the ray and distance tests.
@@ -112,8 +114,15 @@ impl Senses {
                 next: 0,
             }),
             ranges: [f64::INFINITY; SONAR_COUNT],
+            fired: [false; SONAR_COUNT],
             geometry,
         }
+    }
+
+    /// Which sonars the last [`Senses::sense`] or [`Senses::sense_all`]
+    /// fired; the others' ranges are held from earlier cycles.
+    pub fn fired(&self) -> &[bool; SONAR_COUNT] {
+        &self.fired
     }
 
     /// The distance from the robot's centre within which clearance is exact;
@@ -181,6 +190,10 @@ impl Senses {
         let p = pose.position();
         self.refresh_neighbourhood(world, p);
         let (sin, cos) = sin_cos(pose.theta);
+        self.fired = [false; SONAR_COUNT];
+        for k in 0..count {
+            self.fired[(first + k) % SONAR_COUNT] = true;
+        }
         if count == SONAR_COUNT {
             let readings = self.cast_ring(p, sin, cos);
             for k in 0..count {

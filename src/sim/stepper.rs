@@ -61,6 +61,8 @@ pub struct Stepper<S: Borrow<Scenario>> {
     stalled: bool,
     /// This cycle's ranges (`f64::INFINITY`: no echo).
     ranges: [f64; SONAR_COUNT],
+    /// Which of them were measured this cycle (round-robin holds the rest).
+    fresh: [bool; SONAR_COUNT],
     /// This cycle's planner step.
     planned: Option<PlanStep>,
     /// The outcome of the current state, checked when it was sensed.
@@ -108,6 +110,7 @@ impl<S: Borrow<Scenario>> Stepper<S> {
             cycled: false,
             stalled: false,
             ranges: [f64::INFINITY; SONAR_COUNT],
+            fresh: [false; SONAR_COUNT],
             planned: None,
             pending: None,
             finished: None,
@@ -127,6 +130,7 @@ impl<S: Borrow<Scenario>> Stepper<S> {
         } else {
             *self.senses.sense(world, self.pose, &mut self.rng)
         };
+        self.fresh = *self.senses.fired();
         let t = self.t();
         self.planned = self
             .planner
@@ -209,6 +213,7 @@ impl<S: Borrow<Scenario>> Stepper<S> {
             pose: self.pose,
             goal: self.planned.as_ref().map_or(sc.goal, |p| p.carrot),
             ranges: &self.ranges,
+            fresh: &self.fresh,
             sonars: &sc.robot.sonars,
         }
     }

@@ -350,6 +350,19 @@ impl TuningConfig {
         if let Some(base) = &self.base {
             let mut own = Validator::new();
             base.validate(&mut own);
+            // `speed_normal` is not a gene but sits between two: every
+            // genome keeps `speed_low ≤ speed_normal ≤ speed_high` only if it
+            // lies between the largest `speed_low` and the smallest `speed_high`.
+            let bound = |name: &str| self.genes.genes().iter().find(|g| g.name == name).copied();
+            if let (Some(low), Some(high)) = (bound("fuzzy.speed_low"), bound("fuzzy.speed_high")) {
+                own.in_range(
+                    base.fuzzy.speed_normal,
+                    low.hi,
+                    high.lo,
+                    "/fuzzy/speed_normal",
+                    "speed_normal (between speed_low's and speed_high's genes)",
+                );
+            }
             let checked = own
                 .finish()
                 .and_then(|()| to_genome_of(base, self.genes).map(|_| ()));
@@ -513,5 +526,17 @@ mod tests {
         };
         let errors = config.validate(1, MAX_SCENARIOS).unwrap_err();
         assert_eq!(errors.0[0].pointer, "/base/fuzzy/steer_side");
+
+        // speed_normal is not a gene, but every genome must keep it between
+        // speed_low (genes up to 0.05) and speed_high (genes from 0.05).
+        let mut fast = NavigatorParams::default();
+        fast.fuzzy.speed_normal = 0.08;
+        fast.fuzzy.speed_high = 0.1;
+        let config = TuningConfig {
+            base: Some(fast),
+            ..TuningConfig::default()
+        };
+        let errors = config.validate(1, MAX_SCENARIOS).unwrap_err();
+        assert_eq!(errors.0[0].pointer, "/base/fuzzy/speed_normal");
     }
 }
