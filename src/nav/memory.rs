@@ -12,8 +12,10 @@
 //! in culdesac (the paper's robot is perfectly localised), so a remembered
 //! echo stays where it was seen.
 //!
-//! Each step the current echoes within `range` of their sonar are stored
-//! as world points; points older than `seconds` are dropped. A sonar then
+//! Each step the echoes measured this cycle within `range` of their sonar
+//! are stored as world points (a round-robin ring's held readings were
+//! stored when they were measured); points older than `seconds`, and the
+//! oldest beyond [`MAX_MEMORY_POINTS`], are dropped. A sonar then
 //! reads the nearest of its own current range and every remembered point
 //! inside a wedge of `half_width` either side of its axis, measured from
 //! its mount. The fuzzy controller sees only those readings; nothing else
