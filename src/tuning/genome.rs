@@ -184,6 +184,30 @@ pub fn to_genome_of(params: &NavigatorParams, set: GeneSet) -> Result<Vec<f64>, 
     Ok(values)
 }
 
+/// Whether `base` can start a run over the genes of `set`: valid itself,
+/// its genes inside their bounds (they are the first individual), and its
+/// untuned fields keeping every genome valid. Of those only `speed_normal`
+/// could break one: the bounds keep `speed_low ≤ speed_normal ≤
+/// speed_high` only for a `speed_normal` between the largest `speed_low`
+/// and the smallest `speed_high` (the paper's 0.05 m/s). Pointers are
+/// relative to the parameters (`/fuzzy/speed_normal`).
+pub fn check_base(base: &NavigatorParams, set: GeneSet) -> Result<(), ValidationErrors> {
+    let mut v = Validator::new();
+    base.validate(&mut v);
+    let bound = |name: &str| set.genes().iter().find(|g| g.name == name).copied();
+    if let (Some(low), Some(high)) = (bound("fuzzy.speed_low"), bound("fuzzy.speed_high")) {
+        v.in_range(
+            base.fuzzy.speed_normal,
+            low.hi,
+            high.lo,
+            "/fuzzy/speed_normal",
+            "speed_normal (between speed_low's and speed_high's genes)",
+        );
+    }
+    v.finish()?;
+    to_genome_of(base, set).map(|_| ())
+}
+
 /// Parameters from a genome, with every untuned field taken from `base`.
 /// Rejects a genome of the wrong length or with a gene outside its bounds.
 pub fn from_genome(

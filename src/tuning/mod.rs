@@ -347,29 +347,11 @@ impl TuningConfig {
         if let Some(nc) = &self.near_contact {
             nc.validate(&mut v, "/near_contact");
         }
-        if let Some(base) = &self.base {
-            let mut own = Validator::new();
-            base.validate(&mut own);
-            // `speed_normal` is not a gene but sits between two: every
-            // genome keeps `speed_low ≤ speed_normal ≤ speed_high` only if it
-            // lies between the largest `speed_low` and the smallest `speed_high`.
-            let bound = |name: &str| self.genes.genes().iter().find(|g| g.name == name).copied();
-            if let (Some(low), Some(high)) = (bound("fuzzy.speed_low"), bound("fuzzy.speed_high")) {
-                own.in_range(
-                    base.fuzzy.speed_normal,
-                    low.hi,
-                    high.lo,
-                    "/fuzzy/speed_normal",
-                    "speed_normal (between speed_low's and speed_high's genes)",
-                );
-            }
-            let checked = own
-                .finish()
-                .and_then(|()| to_genome_of(base, self.genes).map(|_| ()));
-            if let Err(e) = checked {
-                for f in e.under("/base").0 {
-                    v.error(f.pointer, f.message);
-                }
+        if let Some(base) = &self.base
+            && let Err(e) = genome::check_base(base, self.genes)
+        {
+            for f in e.under("/base").0 {
+                v.error(f.pointer, f.message);
             }
         }
         let episodes = self.episodes(scenario_count);
@@ -505,14 +487,18 @@ mod tests {
 
         // A base outside the genes' bounds (steer_side: 45–90°) or its own
         // is refused at its pointer.
+        let refused = |base| {
+            TuningConfig {
+                base: Some(base),
+                ..TuningConfig::default()
+            }
+            .validate(1, MAX_SCENARIOS)
+            .unwrap_err()
+        };
         let mut outside = base;
         outside.fuzzy.steer_side = crate::geometry::deg(30.0);
         outside.memory.half_width = 1.0;
-        let config = TuningConfig {
-            base: Some(outside),
-            ..TuningConfig::default()
-        };
-        let errors = config.validate(1, MAX_SCENARIOS).unwrap_err();
+        let errors = refused(outside);
         let pointers: Vec<&str> = errors.0.iter().map(|e| e.pointer.as_str()).collect();
         assert_eq!(
             pointers,
@@ -520,23 +506,13 @@ mod tests {
             "its own bounds first"
         );
         outside.memory.half_width = 0.2;
-        let config = TuningConfig {
-            base: Some(outside),
-            ..TuningConfig::default()
-        };
-        let errors = config.validate(1, MAX_SCENARIOS).unwrap_err();
-        assert_eq!(errors.0[0].pointer, "/base/fuzzy/steer_side");
+        assert_eq!(refused(outside).0[0].pointer, "/base/fuzzy/steer_side");
 
         // speed_normal is not a gene, but every genome must keep it between
         // speed_low (genes up to 0.05) and speed_high (genes from 0.05).
         let mut fast = NavigatorParams::default();
         fast.fuzzy.speed_normal = 0.08;
         fast.fuzzy.speed_high = 0.1;
-        let config = TuningConfig {
-            base: Some(fast),
-            ..TuningConfig::default()
-        };
-        let errors = config.validate(1, MAX_SCENARIOS).unwrap_err();
-        assert_eq!(errors.0[0].pointer, "/base/fuzzy/speed_normal");
+        assert_eq!(refused(fast).0[0].pointer, "/base/fuzzy/speed_normal");
     }
 }
