@@ -8,7 +8,7 @@
 #   STEPS=sets,validate scripts/tuned_recipe.sh DIR   only some steps
 #
 # Steps: sets (scripts/tuned_sets.py), tune (the two `culdesac tune` runs,
-# about 12 min CPU together; then THEN_SET's fields are set on the result,
+# about 6 min CPU together on a quiet machine; then THEN_SET's fields are set on the result,
 # into DIR/ID.controller.json), check (the tuned `params`, the tune file's
 # `tuning` block and the fields set equal the shipped ones; exit 1 if not), select (defaults vs
 # tuned on the selection sets), validate (defaults vs tuned on every

@@ -40,8 +40,7 @@ def flat(d, at=""):
 
 def check(tune_out: str, shipped_path: str, fields: str = "") -> int:
     tuned = json.load(open(tune_out))
-    if fields:
-        tuned["set"] = json.loads(fields)
+    set_fields_given = json.loads(fields) if fields else None
     shipped = json.load(open(shipped_path))
     a, b = flat(tuned["params"]), flat(shipped["params"])
     diffs = [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
@@ -49,8 +48,8 @@ def check(tune_out: str, shipped_path: str, fields: str = "") -> int:
     diffs = [d for d in diffs if d[0] not in newer]
     if tuned["tuning"] != shipped["provenance"]["tuning"]:
         diffs.append(("provenance.tuning", tuned["tuning"], shipped["provenance"]["tuning"]))
-    if tuned.get("set") != shipped["provenance"].get("set"):
-        diffs.append(("provenance.set", tuned.get("set"), shipped["provenance"].get("set")))
+    if set_fields_given != shipped["provenance"].get("set"):
+        diffs.append(("provenance.set", set_fields_given, shipped["provenance"].get("set")))
     if diffs:
         print(f"{shipped_path}: DIFFERS from the recipe's result:", file=sys.stderr)
         for k, x, y in diffs:

@@ -373,7 +373,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
         bar
     });
     let defaults_score = tuning.fitness.score_params(&NavigatorParams::default());
-    let base_score = base.map(|b| tuning.fitness.score_params(&b));
+    let base_scored = base.map(|b| (b, tuning.fitness.score_params(&b)));
     let never = || false;
     while !tuning.tuner.is_finished(&state) {
         let stats = match tuning
@@ -439,7 +439,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     if let Some(nc) = near_contact {
         file["tuning"]["near_contact"] = serde_json::to_value(nc)?;
     }
-    if let (Some(base), Some(score)) = (base, base_score) {
+    if let Some((base, score)) = base_scored {
         file["tuning"]["base"] = serde_json::to_value(base)?;
         file["tuning"]["base_fitness"] = serde_json::json!(score);
     }
@@ -454,7 +454,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     }
     save_json(&args.out, &file)?;
     let mut line = serde_json::json!({"out": args.out, "best_fitness": outcome.best_fitness, "defaults_fitness": defaults_score});
-    if let Some(score) = base_score {
+    if let Some((_, score)) = base_scored {
         line["base_fitness"] = serde_json::json!(score);
     }
     super::print_line(&line.to_string())?;
