@@ -103,9 +103,15 @@ EXPECTED = [
         [
             r'^\{"items":\[\],"next_cursor":null\}',
             r'"status":401',
-            r"id\tname\tscope\tprefix\tcreated_at\trevoked_at\n[^\n]+\talice\twrite\tcds_",
+            r"id\tname\tscope\tprefix\tcreated_at\trevoked_at\tstatus\n[^\n]+\talice\twrite\tcds_[^\n]+\t-\tactive\n",
+            # The new key sees alice's (no) episodes after the old one is revoked.
+            r'\n\{"items":\[\],"next_cursor":null\}\n?not revoked\n',
+            r'"status":401[^\n]*"detail":"every API key of this service is revoked',
         ],
-        [r"revoked key [^ ]+ \(alice\)"],
+        [
+            r"revoked key [^ ]+ \(alice\)",
+            r"is the last active key[^\n]*401[^\n]*pass --yes",
+        ],
         [],
     ),
 ]

@@ -86,7 +86,7 @@ use crate::api::{AppState, ReadCache, metrics_router, router};
 use crate::config::{HttpConfig, Limits, ServiceConfig, parse_cors_origin};
 use crate::jobs::{Hub, Workers};
 use crate::retention::Retention;
-use crate::store::Store;
+use crate::store::{KeyState, Store};
 
 /// A running service.
 pub struct Service {
@@ -110,7 +110,12 @@ impl Service {
         let store = Store::connect(&config.database)
             .await
             .with_context(|| format!("cannot open the database {}", config.database))?;
-        let keyed = store.any_active_key().await?;
+        let keys = store.key_state().await?;
+        let key_watch = Arc::new(crate::api::KeyWatch::new(config.limits.allow_anonymous));
+        // Only a database where no key was ever made runs open; one whose
+        // keys are all revoked fails closed (`api::auth`), on any address.
+        let keyed = keys != KeyState::Never;
+        key_watch.saw(keys);
         if !keyed && !config.listen.ip().is_loopback() {
             if !config.limits.allow_anonymous {
                 anyhow::bail!(
@@ -169,6 +174,7 @@ impl Service {
             shutdown: shutdown.clone(),
             workers_ready: workers.ready_flag(),
             rate: Arc::new(crate::api::RateBuckets::new(&config.limits)),
+            key_watch,
             reads,
         };
         crate::metrics::init();

@@ -30,6 +30,7 @@
 //! | `culdesac_work_chunks_total` | counter | `event` (`claimed`, `completed`, `reclaimed`, `released`) |
 //! | `culdesac_admissions_refused_total` | counter | `reason` |
 //! | `culdesac_db_wait_seconds` | histogram, 50 µs – 10 s | `what` (the transaction) |
+//! | `culdesac_db_retries_total` | counter | `reason` (a transient database error, see [`DB_RETRY_REASONS`]) |
 //! | `culdesac_build_info` | gauge, 1 | `version` |
 //! | `culdesac_uptime_seconds` | gauge | |
 //! | `process_resident_memory_bytes` | gauge (Linux only) | |
@@ -77,6 +78,19 @@ pub const ADMISSION_REASONS: &[&str] = &[
 /// workers claimed and completed, chunks its reaper put back to pending
 /// after their lease ran out, chunks its workers handed back on shutdown.
 pub const CHUNK_EVENTS: &[&str] = &["claimed", "completed", "reclaimed", "released"];
+
+/// The reasons of `culdesac_db_retries_total`: the transient database
+/// errors (`store::Transient`) a worker retried a write after.
+pub const DB_RETRY_REASONS: &[&str] = &[
+    "admin_shutdown",
+    "busy",
+    "connection",
+    "deadlock",
+    "disk_full",
+    "pool_timeout",
+    "serialization",
+    "too_many_connections",
+];
 
 /// The kinds of `culdesac_simulated_steps_total`.
 pub const STEP_KINDS: &[&str] = &["comparison", "episode", "tuning"];
@@ -226,12 +240,14 @@ struct Registry {
     work_chunks: Counters,
     admissions_refused: Counters,
     db_wait: Histograms,
+    db_retries: Counters,
 }
 
 static REGISTRY: LazyLock<Registry> = LazyLock::new(|| {
     let reasons: Vec<&[&str]> = ADMISSION_REASONS.iter().map(std::slice::from_ref).collect();
     let kinds: Vec<&[&str]> = STEP_KINDS.iter().map(std::slice::from_ref).collect();
     let chunk_events: Vec<&[&str]> = CHUNK_EVENTS.iter().map(std::slice::from_ref).collect();
+    let retry_reasons: Vec<&[&str]> = DB_RETRY_REASONS.iter().map(std::slice::from_ref).collect();
     Registry {
         started: Instant::now(),
         http_requests: Counters::new(
@@ -275,6 +291,12 @@ static REGISTRY: LazyLock<Registry> = LazyLock::new(|| {
             "Time to get a pooled connection and SQLite's write lock (BEGIN IMMEDIATE), seconds, by transaction.",
             &["what"],
             DB_WAIT_BUCKETS,
+        ),
+        db_retries: Counters::new(
+            "culdesac_db_retries_total",
+            "Database writes retried after a transient error (connection lost, restart, lock, contention, disk full), by reason.",
+            &["reason"],
+            &retry_reasons,
         ),
     }
 });
@@ -330,6 +352,12 @@ pub fn db_wait(what: &'static str, waited: Duration) {
     REGISTRY.db_wait.observe(&[what], waited.as_secs_f64());
 }
 
+/// Counts one retry of a database write after a transient error
+/// (`reason` is one of [`DB_RETRY_REASONS`]).
+pub fn db_retry(reason: &'static str) {
+    REGISTRY.db_retries.add(&[reason], 1);
+}
+
 /// Jobs by kind and state, as the database counts them (every pair, zeros
 /// included), for [`render`].
 pub type JobCounts = Vec<(&'static str, &'static str, u64)>;
@@ -361,6 +389,7 @@ pub fn render(jobs: &JobCounts) -> String {
     r.work_chunks.render(&mut out);
     r.admissions_refused.render(&mut out);
     r.db_wait.render(&mut out);
+    r.db_retries.render(&mut out);
     header(
         &mut out,
         "culdesac_build_info",

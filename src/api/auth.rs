@@ -4,12 +4,15 @@
 //!
 //! * `Authorization: Bearer cds_…` is looked up by its hash; an unknown or
 //!   revoked key is 401 (`WWW-Authenticate: Bearer …, error="invalid_token"`).
-//! * Without a key: while no key exists the service runs **open** — the
-//!   caller is the anonymous administrator, as before keys existed (the
-//!   command line refuses to start open on a non-loopback address unless
-//!   `--allow-anonymous`). Once a key exists, a request without one is 401,
-//!   or with `--allow-anonymous` the **anonymous principal** with write scope,
-//!   which sees only what was made without a key.
+//! * Without a key: while no key was ever created the service runs **open**
+//!   — the caller is the anonymous administrator, as before keys existed
+//!   (the command line refuses to start open on a non-loopback address
+//!   unless `--allow-anonymous`). Once a key has existed, a request without
+//!   one is 401, or with `--allow-anonymous` the **anonymous principal** with
+//!   write scope, which sees only what was made without a key. This holds
+//!   after every key is revoked too: the service **fails closed** (keys are
+//!   revoked, never deleted, so "a key has existed" cannot become false), and
+//!   [`KeyWatch`] logs the change at WARN when a request first sees it.
 //! * The scope a request needs: `read` for GET and HEAD, `write` for the
 //!   rest, `admin` for `/metrics`; less is 403 naming the scope.
 //! * Then the per-key and per-address request-rate limits ([`super::rate`]).
@@ -32,7 +35,7 @@ use super::AppState;
 use super::error::ApiError;
 use super::rate::Buckets;
 use crate::config::Limits;
-use crate::store::{Owner, Quotas, Scope, Sees};
+use crate::store::{KeyState, Owner, Quotas, Scope, Sees};
 
 /// The caller of a request, as the `authenticate` middleware found it.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -85,6 +88,52 @@ impl<S: Send + Sync> FromRequestParts<S> for Caller {
             .get::<Caller>()
             .cloned()
             .ok_or_else(|| ApiError::internal("no caller: the route is outside authenticate"))
+    }
+}
+
+/// The last [`KeyState`] this process saw, so that the change into "every
+/// key revoked" is logged once, at WARN, by the first request that sees it
+/// (and the way back at INFO).
+#[derive(Debug)]
+pub struct KeyWatch {
+    last: std::sync::Mutex<Option<KeyState>>,
+    allow_anonymous: bool,
+}
+
+impl KeyWatch {
+    /// A watch that has seen nothing yet; `allow_anonymous` says what a
+    /// request without a key gets once keys exist.
+    pub fn new(allow_anonymous: bool) -> Self {
+        KeyWatch {
+            last: std::sync::Mutex::new(None),
+            allow_anonymous,
+        }
+    }
+
+    /// Records the key state a request (or the start-up) found, logging a
+    /// change.
+    pub fn saw(&self, now: KeyState) {
+        let before = {
+            let mut last = self.last.lock().unwrap_or_else(|e| e.into_inner());
+            last.replace(now)
+        };
+        if before == Some(now) {
+            return;
+        }
+        match now {
+            KeyState::AllRevoked if self.allow_anonymous => tracing::warn!(
+                "every API key is revoked: requests without a key act as the anonymous \
+                 principal (--allow-anonymous); requests with a key are refused (401)"
+            ),
+            KeyState::AllRevoked => tracing::warn!(
+                "every API key is revoked: the service fails closed and answers every \
+                 authenticated request 401 until `culdesac keys create` makes a key"
+            ),
+            KeyState::Active if before == Some(KeyState::AllRevoked) => {
+                tracing::info!("an API key is active again: requests with it are served")
+            }
+            KeyState::Active | KeyState::Never => {}
+        }
     }
 }
 
@@ -167,7 +216,9 @@ async fn identify(
     authorization: Option<axum::http::HeaderValue>,
 ) -> Result<Caller, ApiError> {
     let Some(value) = authorization else {
-        if !state.store.any_active_key().await? {
+        let keys = state.store.key_state().await?;
+        state.key_watch.saw(keys);
+        if keys == KeyState::Never {
             return Ok(Caller::open_admin());
         }
         if state.limits.allow_anonymous {
@@ -177,11 +228,19 @@ async fn identify(
                 open: false,
             });
         }
-        return Err(ApiError::unauthorized(
-            "this service needs an API key: send Authorization: Bearer <token> \
-             (`culdesac keys create` makes one)",
-            None,
-        ));
+        return Err(match keys {
+            KeyState::AllRevoked => ApiError::unauthorized(
+                "every API key of this service is revoked, and it does not run open once it has \
+                 had a key: create one with `culdesac keys create` and send it as \
+                 Authorization: Bearer <token>",
+                None,
+            ),
+            _ => ApiError::unauthorized(
+                "this service needs an API key: send Authorization: Bearer <token> \
+                 (`culdesac keys create` makes one)",
+                None,
+            ),
+        });
     };
     let token = value
         .to_str()
@@ -199,12 +258,15 @@ async fn identify(
     if !crate::keys::looks_like_token(token) {
         return Err(invalid());
     }
-    let key = state
-        .store
-        .key_by_hash(&crate::keys::hash(token))
-        .await?
-        .filter(|k| k.revoked_at.is_none())
-        .ok_or_else(invalid)?;
+    let Some(key) = state.store.key_by_hash(&crate::keys::hash(token)).await? else {
+        return Err(invalid());
+    };
+    if key.revoked_at.is_some() {
+        // Someone still uses a revoked key: the moment to notice that it
+        // may have been the last one.
+        state.key_watch.saw(state.store.key_state().await?);
+        return Err(invalid());
+    }
     Ok(Caller {
         owner: Owner {
             name: Some(key.name),

@@ -35,7 +35,7 @@ opaque. Completed episodes, their trajectories and plots never change: they carr
 answer `If-None-Match` with 304. Responses are compressed when the client accepts gzip, br or zstd.\n\n\
 Authentication: `Authorization: Bearer cds_…` with a key from `culdesac keys create` (scopes \
 `read`: GET; `write`: also POST and DELETE; `admin`: every principal's resources and `/metrics`). \
-While no key exists, a service on loopback runs open and needs none. A key sees only what its \
+While no key has ever been created, a service on loopback runs open and needs none; once one has, revoking every key does not reopen it (401, fail closed). A key sees only what its \
 principal made (plus the built-ins): another principal's id is a 404. Unknown or revoked keys are \
 401, too small a scope is 403, both with `WWW-Authenticate`. Quotas (queued plus running jobs, \
 episode steps per episode and per day, stored bytes, evaluations per tuning job) and request-rate \

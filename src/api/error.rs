@@ -36,7 +36,7 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use utoipa::ToSchema;
 
-use crate::store::StoreError;
+use crate::store::{StoreError, Transient};
 use crate::validation::ValidationErrors;
 
 /// The media type of every error body.
@@ -523,17 +523,41 @@ impl From<StoreError> for ApiError {
             StoreError::InvalidCursor => {
                 ApiError::bad_parameter("cursor", "not a cursor this server handed out")
             }
-            busy if busy.is_busy() => {
-                tracing::warn!(error = %busy, "database busy: answered 503");
-                let mut e = Self::new(
-                    StatusCode::SERVICE_UNAVAILABLE,
-                    "database-busy",
-                    "the database stayed locked by other writers past its timeout; nothing was written, retry",
-                );
-                e.retry_after_secs = Some(1);
-                e
-            }
-            other => ApiError::internal(other),
+            other => match other.transient() {
+                Some(Transient::Busy) => {
+                    tracing::warn!(error = %other, "database busy: answered 503");
+                    let mut e = Self::new(
+                        StatusCode::SERVICE_UNAVAILABLE,
+                        "database-busy",
+                        "the database stayed locked by other writers past its timeout; nothing was written, retry",
+                    );
+                    e.retry_after_secs = Some(1);
+                    e
+                }
+                Some(Transient::DiskFull) => {
+                    tracing::error!(error = %other, "database disk full: answered 507");
+                    let mut e = Self::new(
+                        StatusCode::INSUFFICIENT_STORAGE,
+                        "insufficient-storage",
+                        "the database's disk is full: nothing was written, and what is stored is intact; \
+                         retry once space is freed",
+                    );
+                    e.retry_after_secs = Some(30);
+                    e
+                }
+                Some(reason) => {
+                    tracing::warn!(error = %other, reason = reason.as_str(), "database unavailable: answered 503");
+                    let mut e = Self::new(
+                        StatusCode::SERVICE_UNAVAILABLE,
+                        "database-unavailable",
+                        "the database is unreachable or restarting; retry in a moment (a submission cut \
+                         off mid-commit may have landed: look in its list before sending it again)",
+                    );
+                    e.retry_after_secs = Some(1);
+                    e
+                }
+                None => ApiError::internal(other),
+            },
         }
     }
 }

@@ -79,7 +79,7 @@ mod trajectory;
 mod tuning;
 mod ui;
 
-pub use auth::{Caller, RateBuckets};
+pub use auth::{Caller, KeyWatch, RateBuckets};
 pub use cache::ReadCache;
 pub use docs::{openapi, openapi_json};
 pub use error::{
@@ -130,6 +130,8 @@ pub struct AppState {
     pub workers_ready: Arc<AtomicBool>,
     /// The request-rate buckets (see `auth`).
     pub rate: Arc<RateBuckets>,
+    /// The key state last seen, to log the change to "every key revoked".
+    pub key_watch: Arc<KeyWatch>,
     /// Completed episodes' bodies in memory; whatever deletes an episode
     /// calls [`ReadCache::evict`] once the deletion committed.
     pub reads: Arc<ReadCache>,
@@ -187,7 +189,9 @@ fn api_routes() -> OpenApiRouter<AppState> {
 /// a request body (the body read timeout), 400 on operations with a `cursor`
 /// parameter, and on every authenticated operation (`/v1/…`, `/metrics`) the
 /// bearer security scheme (optional: a service with no key runs open) with
-/// 401, 403 and 429. Responses a handler declares itself are kept.
+/// 401, 403, 429, 503 (the database briefly away) and, on operations that
+/// write (every method but GET), 507 (the database's disk full).
+/// Responses a handler declares itself are kept.
 fn declare_common_responses(doc: &mut utoipa::openapi::OpenApi) {
     use utoipa::openapi::security::{
         HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme,
@@ -222,22 +226,22 @@ fn declare_common_responses(doc: &mut utoipa::openapi::OpenApi) {
                 .scheme(HttpAuthScheme::Bearer)
                 .bearer_format("cds_<43 characters>")
                 .description(Some(
-                    "An API key from `culdesac keys create`; optional while no key exists and the service listens on loopback.",
+                    "An API key from `culdesac keys create`; optional while no key has ever been created and the service listens on loopback.",
                 ))
                 .build(),
         )),
     );
     for (path, item) in doc.paths.paths.iter_mut() {
         let authenticated = path.starts_with("/v1/") || path == "/metrics";
-        for op in [
-            &mut item.get,
-            &mut item.put,
-            &mut item.post,
-            &mut item.delete,
-            &mut item.patch,
+        for (writes, op) in [
+            (false, &mut item.get),
+            (true, &mut item.put),
+            (true, &mut item.post),
+            (true, &mut item.delete),
+            (true, &mut item.patch),
         ]
         .into_iter()
-        .flatten()
+        .filter_map(|(writes, op)| Some((writes, op.as_mut()?)))
         {
             let responses = &mut op.responses.responses;
             if op.request_body.is_some() && !responses.contains_key("408") {
@@ -274,6 +278,20 @@ fn declare_common_responses(doc: &mut utoipa::openapi::OpenApi) {
             responses.entry("403".to_owned()).or_insert_with(|| {
                 problem("The key's scope is too small for this request", &challenge)
             });
+            responses.entry("503".to_owned()).or_insert_with(|| {
+                problem(
+                    "The database is briefly unavailable (restarting, unreachable, locked); see Retry-After",
+                    &[("Retry-After", "Seconds to wait before retrying")],
+                )
+            });
+            if writes {
+                responses.entry("507".to_owned()).or_insert_with(|| {
+                    problem(
+                        "The database's disk is full: nothing was written, nothing stored was damaged; retry once space is freed",
+                        &[("Retry-After", "Seconds to wait before retrying")],
+                    )
+                });
+            }
             responses.entry("429".to_owned()).or_insert_with(|| {
                 problem(
                     "Over a quota or a request-rate limit; nothing was stored",

@@ -40,6 +40,23 @@ impl Scope {
     }
 }
 
+/// What the key table says about authentication as a whole.
+///
+/// A service runs open only in [`KeyState::Never`]: keys are revoked, never
+/// deleted, so once a key has existed the service never falls back to open
+/// mode. Revoking the last active key leaves [`KeyState::AllRevoked`], in
+/// which every request without a key is refused (fail closed), unless the
+/// operator passed `--allow-anonymous`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KeyState {
+    /// No key was ever created.
+    Never,
+    /// At least one key is active.
+    Active,
+    /// Keys exist, and every one of them is revoked.
+    AllRevoked,
+}
+
 /// A stored key (never its token).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct KeyRecord {
@@ -128,15 +145,37 @@ impl Store {
         })
     }
 
-    /// Whether any key that is not revoked exists (without one, a service on
-    /// loopback runs open).
+    /// Whether any key that is not revoked exists.
     pub async fn any_active_key(&self) -> Result<bool, StoreError> {
-        let found: bool = with_pool!(self, pool => {
-            sqlx::query_scalar("SELECT EXISTS (SELECT 1 FROM api_keys WHERE revoked_at IS NULL)")
-                .fetch_one(pool)
-                .await?
+        Ok(self.key_state().await? == KeyState::Active)
+    }
+
+    /// Whether keys exist, and whether one of them is active (see
+    /// [`KeyState`]): one statement, so the two answers are of one moment.
+    pub async fn key_state(&self) -> Result<KeyState, StoreError> {
+        let (any, active): (bool, bool) = with_pool!(self, pool => {
+            sqlx::query_as(
+                "SELECT EXISTS (SELECT 1 FROM api_keys),
+                        EXISTS (SELECT 1 FROM api_keys WHERE revoked_at IS NULL)",
+            )
+            .fetch_one(pool)
+            .await?
         });
-        Ok(found)
+        Ok(match (any, active) {
+            (_, true) => KeyState::Active,
+            (true, false) => KeyState::AllRevoked,
+            (false, false) => KeyState::Never,
+        })
+    }
+
+    /// The keys that are not revoked, oldest first.
+    pub async fn active_keys(&self) -> Result<Vec<KeyRecord>, StoreError> {
+        Ok(self
+            .list_keys()
+            .await?
+            .into_iter()
+            .filter(|k| k.revoked_at.is_none())
+            .collect())
     }
 
     /// Revokes the key with this id, or the one key whose token starts with

@@ -191,10 +191,10 @@ pub use admission::{Admission, Admitted, Quota, QuotaRefusal, QuotaScope, Quotas
 pub use chunks::{ChunkKey, ChunkReap, ChunkState, ClaimedChunk, MAX_CHUNK_ATTEMPTS};
 pub use controllers::{ControllerRecord, NewController};
 pub use deletion::Removal;
-pub use error::StoreError;
+pub use error::{StoreError, Transient};
 pub use events::EventRecord;
 pub use jobs::{EnqueueOptions, Enqueued, JobKind, JobRecord, JobStatus};
-pub use keys::{KeyRecord, Scope};
+pub use keys::{KeyRecord, KeyState, Scope};
 pub use lease::{ClaimedJob, LeaseStatus, LeaseToken};
 pub use owners::{Owner, Sees};
 pub use page::{Cursor, MAX_CURSOR_LEN, MAX_PAGE_LIMIT, Page, PageRequest, Position};

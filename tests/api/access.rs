@@ -12,7 +12,7 @@ use crate::helpers::{TestApp, assert_problem, spawn_app_with, test_limits};
 /// `culdesac keys create` on the app's database; returns the token. (An
 /// async child process: the test's runtime also runs the server, and must
 /// not block while the command waits for the database's write lock.)
-async fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
+pub(crate) async fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
     let out = tokio::process::Command::new(env!("CARGO_BIN_EXE_culdesac"))
         .args([
             "keys",
@@ -37,7 +37,7 @@ async fn create_key(app: &TestApp, name: &str, scope: &str) -> String {
     token
 }
 
-async fn keys(app: &TestApp, args: &[&str]) -> std::process::Output {
+pub(crate) async fn keys(app: &TestApp, args: &[&str]) -> std::process::Output {
     tokio::process::Command::new(env!("CARGO_BIN_EXE_culdesac"))
         .arg("keys")
         .args(args)
@@ -48,7 +48,7 @@ async fn keys(app: &TestApp, args: &[&str]) -> std::process::Output {
         .expect("culdesac keys runs")
 }
 
-async fn send(
+pub(crate) async fn send(
     app: &TestApp,
     method: reqwest::Method,
     path: &str,
@@ -65,15 +65,20 @@ async fn send(
     request.send().await.expect("request")
 }
 
-async fn get(app: &TestApp, path: &str, token: &str) -> reqwest::Response {
+pub(crate) async fn get(app: &TestApp, path: &str, token: &str) -> reqwest::Response {
     send(app, reqwest::Method::GET, path, Some(token), None).await
 }
 
-async fn post(app: &TestApp, path: &str, token: &str, body: &Value) -> reqwest::Response {
+pub(crate) async fn post(
+    app: &TestApp,
+    path: &str,
+    token: &str,
+    body: &Value,
+) -> reqwest::Response {
     send(app, reqwest::Method::POST, path, Some(token), Some(body)).await
 }
 
-async fn submit(app: &TestApp, token: &str, body: &Value) -> String {
+pub(crate) async fn submit(app: &TestApp, token: &str, body: &Value) -> String {
     let response = post(app, "/v1/episodes", token, body).await;
     assert_eq!(response.status(), 202, "{:?}", response.text().await);
     response.json::<Value>().await.unwrap()["id"]
@@ -82,7 +87,7 @@ async fn submit(app: &TestApp, token: &str, body: &Value) -> String {
         .to_owned()
 }
 
-async fn wait_done(app: &TestApp, path: &str, token: &str) -> Value {
+pub(crate) async fn wait_done(app: &TestApp, path: &str, token: &str) -> Value {
     for _ in 0..3000 {
         let body: Value = get(app, path, token).await.json().await.unwrap();
         if matches!(
@@ -96,7 +101,7 @@ async fn wait_done(app: &TestApp, path: &str, token: &str) -> Value {
     panic!("{path} never finished");
 }
 
-fn ids(page: &Value) -> Vec<String> {
+pub(crate) fn ids(page: &Value) -> Vec<String> {
     page["items"]
         .as_array()
         .unwrap()
@@ -240,7 +245,7 @@ async fn keys_see_only_their_own_and_scopes_are_enforced() {
     assert!(
         listed
             .lines()
-            .any(|l| l.contains("\tbob\twrite\t") && !l.ends_with("\t-"))
+            .any(|l| l.contains("\tbob\twrite\t") && l.ends_with("\trevoked"))
     );
     app.stop().await;
 }

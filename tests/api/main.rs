@@ -16,6 +16,7 @@ mod contract;
 mod controllers;
 mod episodes;
 mod errors;
+mod fail_closed;
 mod fanout;
 mod health;
 mod import;
