@@ -35,11 +35,12 @@ use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
 use super::keeper::StopFlags;
+use super::retry::{self, GaveUp, LeaseClock};
 use super::{Hub, IDLE_POLL, Worker};
 use crate::compare::compare_planned;
 use crate::ga::evaluate;
 use crate::scenario::ScenarioSpec;
-use crate::store::{ChunkKey, ChunkState, ClaimedChunk, JobKind, LeaseToken};
+use crate::store::{ChunkKey, ChunkState, ClaimedChunk, ClaimedJob, JobKind, LeaseToken};
 use crate::tuning::{NavigationFitness, Tuning};
 
 /// What a chunk worker keeps between chunks of one job: the built fitness
@@ -177,6 +178,7 @@ pub(super) async fn chunk_loop(worker: Worker) {
                 }
             }
             Err(e) => {
+                retry::count(&e);
                 tracing::warn!(worker = %worker.name, error = %e, "chunk claim failed");
                 sleep_or_shutdown(&worker, IDLE_POLL).await;
             }
@@ -215,11 +217,13 @@ async fn run_chunk(worker: &Worker, chunk: ClaimedChunk, evaluator: Arc<Evaluato
         Evaluator::Comparison(..) => Arc::new(AtomicBool::new(false)),
     };
     stop.store(false, Ordering::Release);
+    let lease = Arc::new(LeaseClock::new(worker.lease));
     let beat = tokio::spawn(keep_chunk(
         worker.clone(),
         key.clone(),
         lease_token.clone(),
         Arc::clone(&stop),
+        Arc::clone(&lease),
     ));
     let (pool, flag) = (Arc::clone(&worker.pool), Arc::clone(&stop));
     let computed =
@@ -233,11 +237,22 @@ async fn run_chunk(worker: &Worker, chunk: ClaimedChunk, evaluator: Arc<Evaluato
     };
     match (computed, why) {
         (Ok(Ok(Some(result))), None | Some(ChunkStop::Shutdown)) => {
-            match worker
-                .store
-                .complete_chunk(&key, &lease_token, &result, &worker.name)
-                .await
-            {
+            // The heartbeats have stopped: the result lands within the
+            // chunk's lease, retried through a blip while it lasts.
+            let stored = retry::write(
+                "storing a chunk",
+                &key.job_id,
+                &lease,
+                retry::RETRY_BUDGET,
+                &worker.shutdown,
+                || {
+                    worker
+                        .store
+                        .complete_chunk(&key, &lease_token, &result, &worker.name)
+                },
+            )
+            .await;
+            match stored {
                 Ok(true) => {
                     crate::metrics::work_chunks("completed", 1);
                     tracing::info!(job_id = %key.job_id, round = key.round, chunk = key.index, "chunk completed");
@@ -247,7 +262,8 @@ async fn run_chunk(worker: &Worker, chunk: ClaimedChunk, evaluator: Arc<Evaluato
                     tracing::info!(job_id = %key.job_id, round = key.round, chunk = key.index, "chunk lease lost at completion")
                 }
                 Err(e) => {
-                    tracing::warn!(job_id = %key.job_id, error = %e, "storing a chunk failed")
+                    // Claimed again once its lease expires.
+                    tracing::warn!(job_id = %key.job_id, error = ?e, "storing a chunk failed")
                 }
             }
         }
@@ -291,6 +307,7 @@ async fn keep_chunk(
     key: ChunkKey,
     token: LeaseToken,
     stop: Arc<AtomicBool>,
+    lease: Arc<LeaseClock>,
 ) -> Option<ChunkStop> {
     let period = (worker.lease / 3).max(Duration::from_millis(50));
     let mut cancels = Some(worker.hub.subscribe_cancels());
@@ -314,17 +331,21 @@ async fn keep_chunk(
                 _ => {}
             },
         }
+        let sent = tokio::time::Instant::now();
         match worker
             .store
             .heartbeat_chunk(&key, &token, worker.lease)
             .await
         {
-            Ok(true) => {}
+            Ok(true) => lease.renewed(sent),
             Ok(false) => {
                 stop.store(true, Ordering::Release);
                 return Some(ChunkStop::Lost);
             }
-            Err(e) => tracing::warn!(job_id = %key.job_id, error = %e, "chunk heartbeat failed"),
+            Err(e) => {
+                retry::count(&e);
+                tracing::warn!(job_id = %key.job_id, error = %e, "chunk heartbeat failed")
+            }
         }
     }
 }
@@ -351,17 +372,22 @@ pub(super) enum Round {
 /// returns early when `flags` say stop.
 pub(super) async fn wait_round(
     worker: &Worker,
-    id: &str,
+    job: &ClaimedJob,
     round: u64,
     count: usize,
     flags: &StopFlags,
-) -> Result<Round, crate::store::StoreError> {
+) -> Result<Round, GaveUp> {
     let mut changed = worker.hub.subscribe();
+    let id = &job.record.id;
     loop {
         if flags.should_stop() {
             return Ok(Round::Stopped);
         }
-        let chunks = worker.store.round_chunks(id, round).await?;
+        let chunks = worker
+            .write("reading work chunks", job, flags, || {
+                worker.store.round_chunks(id, round)
+            })
+            .await?;
         if chunks.len() == count && chunks.iter().all(|c| c.result.is_some()) {
             return Ok(Round::Done(chunks));
         }

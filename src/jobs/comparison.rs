@@ -102,51 +102,56 @@ pub fn build(payload: &ComparisonPayload) -> Result<Built, String> {
 /// order), waits for every cell's row and stores the table.
 pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let id = job.record.id.clone();
+    let keeper = worker.keep_lease(&job);
+    let flags = keeper.flags();
     let payload: ComparisonPayload = match serde_json::from_value(job.record.payload.clone()) {
         Ok(p) => p,
-        Err(e) => return worker.fail(&job, &format!("unreadable payload: {e}")).await,
+        Err(e) => {
+            return worker
+                .fail(&job, &flags, &format!("unreadable payload: {e}"))
+                .await;
+        }
     };
     // Built here only to refuse a bad payload before any chunk is written.
     if let Err(e) = build(&payload) {
-        return worker.fail(&job, &e).await;
+        return worker.fail(&job, &flags, &e).await;
     }
     tracing::info!(job_id = %id, attempt = job.attempt, "comparison started");
-    let keeper = worker.keep_lease(&job);
-    let flags = keeper.flags();
     let inputs: Vec<serde_json::Value> = (0..payload.controllers.len())
         .flat_map(|c| {
             (0..payload.scenarios.len()).map(move |s| json!({ "controller": c, "scenario": s }))
         })
         .collect();
     let published = worker
-        .store
-        .publish_chunks(&id, &job.lease_token, 0, &inputs)
+        .write("storing work chunks", &job, &flags, || {
+            worker
+                .store
+                .publish_chunks(&id, &job.lease_token, 0, &inputs)
+        })
         .await;
     match published {
         Ok(Some(_)) => worker.hub.notify_queued(),
         Ok(None) => flags.lease_lost(),
-        Err(e) => {
-            keeper.stop();
+        Err(gave) => {
             return worker
-                .fail(&job, &format!("storing work chunks failed: {e}"))
+                .gave_up(&job, &flags, "storing work chunks", gave)
                 .await;
         }
     }
     let waited = if flags.should_stop() {
         Ok(Round::Stopped)
     } else {
-        wait_round(worker, &id, 0, inputs.len(), &flags).await
+        wait_round(worker, &job, 0, inputs.len(), &flags).await
     };
-    keeper.stop();
     let rows: Vec<serde_json::Value> = match waited {
         Ok(Round::Done(chunks)) if flags.reason() != Some(StopReason::LeaseLost) => chunks
             .into_iter()
             .map(|chunk| chunk.result.unwrap_or_default())
             .collect(),
-        Ok(_) => return finish_stopped(worker, &job, flags.reason()).await,
-        Err(e) => {
+        Ok(_) => return finish_stopped(worker, &job, &flags).await,
+        Err(gave) => {
             return worker
-                .fail(&job, &format!("reading work chunks failed: {e}"))
+                .gave_up(&job, &flags, "reading work chunks", gave)
                 .await;
         }
     };
@@ -154,14 +159,20 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     // row a `ComparisonRow` as its chunk stored it (a non-finite number, an
     // open world's infinite clearance, as null).
     let table = json!({ "results": rows });
-    match worker
-        .store
-        .complete_round(&id, &job.lease_token, &table)
-        .await
-    {
+    let completed = worker
+        .write("storing the comparison", &job, &flags, || {
+            worker.store.complete_round(&id, &job.lease_token, &table)
+        })
+        .await;
+    keeper.stop();
+    match completed {
         Ok(true) => tracing::info!(job_id = %id, rows = rows_len(&table), "comparison completed"),
         Ok(false) => tracing::warn!(job_id = %id, "comparison lease lost at completion"),
-        Err(e) => tracing::error!(job_id = %id, error = %e, "storing the comparison failed"),
+        Err(gave) => {
+            worker
+                .gave_up(&job, &flags, "storing the comparison", gave)
+                .await
+        }
     }
     worker.hub.notify_changed();
 }

@@ -174,21 +174,33 @@ struct ChunkBytes {
 /// Runs a claimed episode job to one of its ends.
 pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let id = job.record.id.clone();
+    let keeper = worker.keep_lease(&job);
+    let flags = keeper.flags();
     let payload: EpisodePayload = match serde_json::from_value(job.record.payload.clone()) {
         Ok(p) => p,
-        Err(e) => return worker.fail(&job, &format!("unreadable payload: {e}")).await,
+        Err(e) => {
+            return worker
+                .fail(&job, &flags, &format!("unreadable payload: {e}"))
+                .await;
+        }
     };
     let scenario = match payload.scenario.build() {
         Ok(s) => s,
-        Err(e) => return worker.fail(&job, &format!("invalid scenario: {e}")).await,
+        Err(e) => {
+            return worker
+                .fail(&job, &flags, &format!("invalid scenario: {e}"))
+                .await;
+        }
     };
     let controller = match payload.controller.build() {
         Ok(c) => c,
-        Err(e) => return worker.fail(&job, &format!("invalid controller: {e}")).await,
+        Err(e) => {
+            return worker
+                .fail(&job, &flags, &format!("invalid controller: {e}"))
+                .await;
+        }
     };
     tracing::info!(job_id = %id, attempt = job.attempt, "episode started");
-    let keeper = worker.keep_lease(&job);
-    let flags = keeper.flags();
 
     let (tx, mut rx) = mpsc::channel::<ChunkBytes>(4);
     let stop = Arc::clone(&flags.stop);
@@ -251,41 +263,43 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         if store_failed.is_some() || flags.reason() == Some(StopReason::LeaseLost) {
             continue; // drain so the simulation can finish
         }
-        match worker
-            .store
-            .append_trajectory_chunk(
-                &id,
-                &job.lease_token,
-                job.attempt,
-                seq,
-                chunk.samples,
-                &chunk.bytes,
-            )
-            .await
-        {
+        // A dropped connection or a restart is retried while the lease
+        // holds; the simulation waits meanwhile (the channel is bounded).
+        let appended = worker
+            .write("storing the trajectory", &job, &flags, || {
+                worker.store.append_trajectory_chunk(
+                    &id,
+                    &job.lease_token,
+                    job.attempt,
+                    seq,
+                    chunk.samples,
+                    &chunk.bytes,
+                )
+            })
+            .await;
+        match appended {
             Ok(true) => {
                 seq += 1;
                 worker.hub.notify_changed();
             }
             Ok(false) => flags.lease_lost(),
-            Err(e) => {
-                flags.lease_lost(); // stop the simulation; the job fails below
-                store_failed = Some(e);
+            Err(gave) => {
+                flags.stop.store(true, std::sync::atomic::Ordering::Release); // stop the simulation
+                store_failed = Some(gave);
             }
         }
     }
     let joined = simulation.await;
-    keeper.stop();
-    if let Some(e) = store_failed {
+    if let Some(gave) = store_failed {
         return worker
-            .fail(&job, &format!("storing the trajectory failed: {e}"))
+            .gave_up(&job, &flags, "storing the trajectory", gave)
             .await;
     }
     let (report, samples) = match joined {
         Ok(done) => done,
         Err(e) => {
             return worker
-                .fail(&job, &format!("the simulation panicked: {e}"))
+                .fail(&job, &flags, &format!("the simulation panicked: {e}"))
                 .await;
         }
     };
@@ -301,16 +315,26 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 samples,
             })
             .unwrap_or_else(|_| json!({}));
-            match worker.store.complete(&id, &job.lease_token, &result).await {
+            let completed = worker
+                .write("storing the result", &job, &flags, || {
+                    worker.store.complete(&id, &job.lease_token, &result)
+                })
+                .await;
+            keeper.stop();
+            match completed {
                 Ok(true) => {
                     tracing::info!(job_id = %id, outcome = outcome.as_str(), "episode completed")
                 }
                 Ok(false) => tracing::warn!(job_id = %id, "episode lease lost at completion"),
-                Err(e) => tracing::error!(job_id = %id, error = %e, "storing the result failed"),
+                Err(gave) => {
+                    worker
+                        .gave_up(&job, &flags, "storing the result", gave)
+                        .await
+                }
             }
             worker.hub.notify_changed();
         }
-        (None, reason) => finish_stopped(worker, &job, reason).await,
+        (None, _) => finish_stopped(worker, &job, &flags).await,
     }
 }
 

@@ -16,6 +16,7 @@ use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
 
 use super::Hub;
+use super::retry::LeaseClock;
 use crate::store::{LeaseStatus, LeaseToken, Store};
 
 /// Why a job stopped before finishing.
@@ -29,17 +30,31 @@ pub enum StopReason {
     LeaseLost,
 }
 
-/// The flags a running job's work reads.
-#[derive(Debug, Default)]
+/// The flags a running job's work reads, and its lease's clock.
+#[derive(Debug)]
 pub struct StopFlags {
     /// Set for any reason; what the work polls.
     pub stop: Arc<AtomicBool>,
     cancelled: AtomicBool,
     shutdown: AtomicBool,
     lost: AtomicBool,
+    /// Until when the lease is surely held (the keeper renews it); what a
+    /// retried write checks ([`super::retry`]).
+    pub lease: LeaseClock,
 }
 
 impl StopFlags {
+    /// Flags with nothing raised, for a lease of `lease` taken just now.
+    pub fn new(lease: Duration) -> Self {
+        StopFlags {
+            stop: Arc::default(),
+            cancelled: AtomicBool::default(),
+            shutdown: AtomicBool::default(),
+            lost: AtomicBool::default(),
+            lease: LeaseClock::new(lease),
+        }
+    }
+
     fn raise(&self, reason: StopReason) {
         let flag = match reason {
             StopReason::Cancelled => &self.cancelled,
@@ -92,7 +107,7 @@ impl LeaseKeeper {
         lease: Duration,
         shutdown: CancellationToken,
     ) -> LeaseKeeper {
-        let flags = Arc::new(StopFlags::default());
+        let flags = Arc::new(StopFlags::new(lease));
         let task_flags = Arc::clone(&flags);
         let mut cancels = Some(hub.subscribe_cancels());
         let period = (lease / 3).max(Duration::from_millis(50));
@@ -105,7 +120,7 @@ impl LeaseKeeper {
                     _ = shutdown.cancelled() => {
                         flags.raise(StopReason::Shutdown);
                         // Keep the lease alive until the worker hands the job back.
-                        shutdown_heartbeats(&store, &id, &token, lease, period).await;
+                        shutdown_heartbeats(&store, &flags, &id, &token, lease, period).await;
                         return;
                     }
                     _ = tick.tick() => {}
@@ -120,8 +135,10 @@ impl LeaseKeeper {
                         _ => {}
                     },
                 }
+                let sent = tokio::time::Instant::now();
                 match store.heartbeat(&id, &token, lease, None).await {
                     Ok(LeaseStatus::Held { cancel_requested }) => {
+                        flags.lease.renewed(sent);
                         if cancel_requested {
                             flags.raise(StopReason::Cancelled);
                         }
@@ -130,7 +147,12 @@ impl LeaseKeeper {
                         flags.raise(StopReason::LeaseLost);
                         return;
                     }
-                    Err(e) => tracing::warn!(job_id = %id, error = %e, "heartbeat failed"),
+                    Err(e) => {
+                        // Tried again at the next tick; the lease clock runs
+                        // on meanwhile.
+                        super::retry::count(&e);
+                        tracing::warn!(job_id = %id, error = %e, "heartbeat failed");
+                    }
                 }
             }
         });
@@ -142,8 +164,12 @@ impl LeaseKeeper {
         Arc::clone(&self.flags)
     }
 
-    /// Stops heartbeating.
-    pub fn stop(self) {
+    /// Stops heartbeating (as dropping it does).
+    pub fn stop(self) {}
+}
+
+impl Drop for LeaseKeeper {
+    fn drop(&mut self) {
         self.task.abort();
     }
 }
@@ -159,15 +185,19 @@ async fn next_cancel(
 
 async fn shutdown_heartbeats(
     store: &Store,
+    flags: &StopFlags,
     id: &str,
     token: &LeaseToken,
     lease: Duration,
     period: Duration,
 ) {
     loop {
+        let sent = tokio::time::Instant::now();
         match store.heartbeat(id, token, lease, None).await {
-            Ok(LeaseStatus::Held { .. }) | Err(_) => tokio::time::sleep(period).await,
+            Ok(LeaseStatus::Held { .. }) => flags.lease.renewed(sent),
+            Err(_) => {}
             Ok(LeaseStatus::Lost) => return,
         }
+        tokio::time::sleep(period).await;
     }
 }

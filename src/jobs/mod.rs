@@ -26,6 +26,7 @@ mod comparison;
 mod episode;
 mod hub;
 mod keeper;
+pub mod retry;
 mod tuning;
 
 pub use comparison::{
@@ -45,7 +46,8 @@ use tokio::task::JoinSet;
 use tokio_util::sync::CancellationToken;
 
 use crate::config::Limits;
-use crate::store::{ClaimedJob, JobKind, Store};
+use crate::store::{ClaimedJob, JobKind, Store, StoreError};
+use retry::GaveUp;
 
 /// How long an idle worker waits before polling the queue again (a queued
 /// job in this process wakes it at once).
@@ -76,26 +78,77 @@ impl Worker {
         )
     }
 
-    async fn fail(&self, job: &ClaimedJob, error: &str) {
-        tracing::error!(job_id = %job.record.id, error, "job failed");
-        if let Err(e) = self
-            .store
-            .fail(&job.record.id, &job.lease_token, error)
-            .await
-        {
-            tracing::error!(job_id = %job.record.id, error = %e, "storing the failure failed");
+    /// A write of the lease-holder of `job`, retried through transient
+    /// database errors while its lease is held ([`retry::write`]).
+    async fn write<T, F>(
+        &self,
+        what: &'static str,
+        job: &ClaimedJob,
+        flags: &StopFlags,
+        op: impl FnMut() -> F,
+    ) -> Result<T, GaveUp>
+    where
+        F: Future<Output = Result<T, StoreError>>,
+    {
+        let budget = retry::RETRY_BUDGET;
+        retry::write(
+            what,
+            &job.record.id,
+            &flags.lease,
+            budget,
+            &self.shutdown,
+            op,
+        )
+        .await
+    }
+
+    /// Ends `job` failed with `error` (the write retried like any other).
+    async fn fail(&self, job: &ClaimedJob, flags: &StopFlags, error: &str) {
+        let id = &job.record.id;
+        tracing::error!(job_id = %id, error, "job failed");
+        let stored = self
+            .write("storing the failure", job, flags, || {
+                self.store.fail(id, &job.lease_token, error)
+            })
+            .await;
+        match stored {
+            Ok(true) => {}
+            Ok(false) => tracing::warn!(job_id = %id, "lease lost before the failure was stored"),
+            Err(e) => tracing::error!(job_id = %id, error = ?e, "storing the failure failed"),
         }
         self.hub.notify_changed();
+    }
+
+    /// A write of `job` gave up: the job fails if the error was permanent
+    /// or outlasted the retry budget, and otherwise (its lease ran out, the
+    /// process is stopping) is left for the reaper to hand on, writing
+    /// nothing more.
+    async fn gave_up(&self, job: &ClaimedJob, flags: &StopFlags, what: &str, gave: GaveUp) {
+        match gave.job_error(what) {
+            Some(error) => self.fail(job, flags, &error).await,
+            None => {
+                flags.lease_lost();
+                tracing::warn!(
+                    job_id = %job.record.id, what, reason = ?gave,
+                    "stopped without writing: the job resumes after its lease expires"
+                );
+            }
+        }
     }
 }
 
 /// Ends a job whose work stopped early, as its stop reason asks.
-async fn finish_stopped(worker: &Worker, job: &ClaimedJob, reason: Option<StopReason>) {
+async fn finish_stopped(worker: &Worker, job: &ClaimedJob, flags: &StopFlags) {
     let id = &job.record.id;
-    let stored = match reason {
+    let token = &job.lease_token;
+    let stored = match flags.reason() {
         Some(StopReason::Cancelled) => {
             tracing::info!(job_id = %id, "job cancelled");
-            worker.store.acknowledge_cancel(id, &job.lease_token).await
+            worker
+                .write("acknowledging the cancel", job, flags, || {
+                    worker.store.acknowledge_cancel(id, token)
+                })
+                .await
         }
         Some(StopReason::LeaseLost) => {
             tracing::warn!(job_id = %id, "lease lost; leaving the job to its new owner");
@@ -103,11 +156,17 @@ async fn finish_stopped(worker: &Worker, job: &ClaimedJob, reason: Option<StopRe
         }
         Some(StopReason::Shutdown) | None => {
             tracing::info!(job_id = %id, "job handed back to the queue for the next start");
-            worker.store.release(id, &job.lease_token).await
+            // One try: the process is stopping, and a job not handed back
+            // is reaped once its lease expires.
+            worker
+                .store
+                .release(id, token)
+                .await
+                .map_err(GaveUp::Shutdown)
         }
     };
     if let Err(e) = stored {
-        tracing::error!(job_id = %id, error = %e, "ending a stopped job failed");
+        tracing::error!(job_id = %id, error = ?e, "ending a stopped job failed");
     }
     worker.hub.notify_changed();
 }
@@ -219,6 +278,7 @@ async fn claim_loop(worker: Worker, kind: JobKind) {
                 }
             }
             Err(e) => {
+                retry::count(&e);
                 tracing::warn!(worker = %worker.name, error = %e, "claim failed");
                 tokio::select! {
                     _ = worker.shutdown.cancelled() => {}
@@ -229,25 +289,77 @@ async fn claim_loop(worker: Worker, kind: JobKind) {
     }
 }
 
+/// Where the reaper stands with the database (see [`reap_loop`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Reaper {
+    /// Reaping every half lease.
+    Reaping,
+    /// The database was away at the last look.
+    Outage,
+    /// It is back since this instant; reaping resumes one lease later.
+    Grace(tokio::time::Instant),
+}
+
 async fn reap_loop(worker: Worker) {
     let period = (worker.lease / 2).max(Duration::from_millis(100));
+    let mut state = Reaper::Reaping;
     loop {
         tokio::select! {
             _ = worker.shutdown.cancelled() => return,
             _ = tokio::time::sleep(period) => {}
         }
-        match worker.store.reap_expired().await {
-            Ok(0) => {}
-            Ok(n) => {
-                tracing::info!(jobs = n, "requeued jobs whose lease expired");
-                worker.hub.notify_queued();
-            }
-            Err(e) => tracing::warn!(error = %e, "reap failed"),
+        state = reap_once(&worker, state).await;
+    }
+}
+
+/// One turn of the reaper. After the database was away (a restart, a cut
+/// link, a full disk), every lease held across the outage has run out by
+/// the stored clock, including those of live workers that could not
+/// heartbeat. So once it answers again the reaper waits one lease before
+/// reaping: live workers renew meanwhile (their writes are retried,
+/// `retry`), and only the leases of workers that are really gone are taken
+/// — a blip costs no job an attempt. The fencing does not depend on this:
+/// a worker whose lease was taken writes nothing (every write names its
+/// token).
+async fn reap_once(worker: &Worker, state: Reaper) -> Reaper {
+    let now = tokio::time::Instant::now();
+    match state {
+        Reaper::Grace(since) if now < since + worker.lease => {
+            return match worker.store.ping().await {
+                Ok(()) => state,
+                Err(_) => Reaper::Outage,
+            };
         }
-        if reap_chunks(&worker.store).await {
+        Reaper::Outage => {
+            return match worker.store.ping().await {
+                Ok(()) => {
+                    tracing::info!(
+                        "the database answers again; reaping resumes after one lease, so live workers renew first"
+                    );
+                    Reaper::Grace(now)
+                }
+                Err(_) => Reaper::Outage,
+            };
+        }
+        Reaper::Grace(_) | Reaper::Reaping => {}
+    }
+    match worker.store.reap_expired().await {
+        Ok(0) => {}
+        Ok(n) => {
+            tracing::info!(jobs = n, "requeued jobs whose lease expired");
             worker.hub.notify_queued();
         }
+        Err(e) => {
+            tracing::warn!(error = %e, "reap failed");
+            if retry::count(&e).is_some() {
+                return Reaper::Outage;
+            }
+        }
     }
+    if reap_chunks(&worker.store).await {
+        worker.hub.notify_queued();
+    }
+    Reaper::Reaping
 }
 
 /// The reaper's share for work chunks; `true` if chunks became claimable

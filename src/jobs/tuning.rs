@@ -102,9 +102,15 @@ pub fn generation_event(stats: &GenerationStats, generations: usize) -> Value {
 /// Runs a claimed tuning job to one of its ends.
 pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
     let id = job.record.id.clone();
+    let keeper = worker.keep_lease(&job);
+    let flags = keeper.flags();
     let payload: TuningPayload = match serde_json::from_value(job.record.payload.clone()) {
         Ok(p) => p,
-        Err(e) => return worker.fail(&job, &format!("unreadable payload: {e}")).await,
+        Err(e) => {
+            return worker
+                .fail(&job, &flags, &format!("unreadable payload: {e}"))
+                .await;
+        }
     };
     let mut scenarios = Vec::with_capacity(payload.scenarios.len());
     for (i, spec) in payload.scenarios.iter().enumerate() {
@@ -112,7 +118,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             Ok(s) => scenarios.push(s),
             Err(e) => {
                 return worker
-                    .fail(&job, &format!("invalid scenario {i}: {e}"))
+                    .fail(&job, &flags, &format!("invalid scenario {i}: {e}"))
                     .await;
             }
         }
@@ -121,7 +127,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         Ok(t) => t,
         Err(e) => {
             return worker
-                .fail(&job, &format!("invalid configuration: {e}"))
+                .fail(&job, &flags, &format!("invalid configuration: {e}"))
                 .await;
         }
     };
@@ -132,7 +138,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             Ok(s) => s,
             Err(e) => {
                 return worker
-                    .fail(&job, &format!("unusable checkpoint: {e}"))
+                    .fail(&job, &flags, &format!("unusable checkpoint: {e}"))
                     .await;
             }
         },
@@ -141,8 +147,6 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         job_id = %id, attempt = job.attempt, from_generation = state.generation(),
         "tuning started"
     );
-    let keeper = worker.keep_lease(&job);
-    let flags = keeper.flags();
     let Tuning { tuner, fitness } = tuning;
     let generations = payload.config.generations;
     let chunk_genomes = worker.chunk_genomes.max(1);
@@ -154,8 +158,7 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         let plan = match tuner.plan(&state) {
             Ok(plan) => plan,
             Err(e) => {
-                keeper.stop();
-                return worker.fail(&job, &failed(&tuner, &e)).await;
+                return worker.fail(&job, &flags, &failed(&tuner, &e)).await;
             }
         };
         let generation = plan.generation();
@@ -165,11 +168,14 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             .enumerate()
             .map(|(i, genomes)| json!({ "first": i * chunk_genomes, "genomes": genomes }))
             .collect();
-        match worker
-            .store
-            .publish_chunks(&id, &job.lease_token, generation as u64, &inputs)
-            .await
-        {
+        let published = worker
+            .write("storing work chunks", &job, &flags, || {
+                worker
+                    .store
+                    .publish_chunks(&id, &job.lease_token, generation as u64, &inputs)
+            })
+            .await;
+        match published {
             Ok(Some(reused)) => {
                 if reused > 0 {
                     tracing::info!(job_id = %id, generation, chunks = reused, "reusing chunks already evaluated");
@@ -180,57 +186,57 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 flags.lease_lost();
                 break;
             }
-            Err(e) => {
-                keeper.stop();
+            Err(gave) => {
                 return worker
-                    .fail(&job, &format!("storing work chunks failed: {e}"))
+                    .gave_up(&job, &flags, "storing work chunks", gave)
                     .await;
             }
         }
-        let chunks = match wait_round(worker, &id, generation as u64, inputs.len(), &flags).await {
+        let chunks = match wait_round(worker, &job, generation as u64, inputs.len(), &flags).await {
             Ok(Round::Done(chunks)) => chunks,
             Ok(Round::Stopped) => break,
-            Err(e) => {
-                keeper.stop();
+            Err(gave) => {
                 return worker
-                    .fail(&job, &format!("reading work chunks failed: {e}"))
+                    .gave_up(&job, &flags, "reading work chunks", gave)
                     .await;
             }
         };
         let scores = match scores_of(&chunks, &inputs) {
             Ok(scores) => scores,
             Err(e) => {
-                keeper.stop();
-                return worker.fail(&job, &e).await;
+                return worker.fail(&job, &flags, &e).await;
             }
         };
         let stats = match tuner.reduce(&mut state, plan, &scores) {
             Ok(stats) => stats,
             Err(e) => {
-                keeper.stop();
-                return worker.fail(&job, &failed(&tuner, &e)).await;
+                return worker.fail(&job, &flags, &failed(&tuner, &e)).await;
             }
         };
         let saved = match serde_json::to_value(&state) {
             Ok(v) => v,
             Err(e) => {
-                keeper.stop();
                 return worker
-                    .fail(&job, &format!("cannot serialise the tuning state: {e}"))
+                    .fail(
+                        &job,
+                        &flags,
+                        &format!("cannot serialise the tuning state: {e}"),
+                    )
                     .await;
             }
         };
-        match worker
-            .store
-            .checkpoint_generation(
-                &id,
-                &job.lease_token,
-                &generation_event(&stats, generations),
-                &saved,
-                &progress(&stats, generations),
-            )
-            .await
-        {
+        let (event, progress) = (
+            generation_event(&stats, generations),
+            progress(&stats, generations),
+        );
+        let stored = worker
+            .write("storing the generation", &job, &flags, || {
+                worker
+                    .store
+                    .checkpoint_generation(&id, &job.lease_token, &event, &saved, &progress)
+            })
+            .await;
+        match stored {
             Ok(Some(_)) => {
                 worker.hub.notify_changed();
                 tracing::info!(
@@ -239,29 +245,27 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 );
             }
             Ok(None) => flags.lease_lost(),
-            Err(e) => {
-                keeper.stop();
+            Err(gave) => {
                 return worker
-                    .fail(&job, &format!("storing generation failed: {e}"))
+                    .gave_up(&job, &flags, "storing the generation", gave)
                     .await;
             }
         }
     }
-    keeper.stop();
 
     if !tuner.is_finished(&state) || flags.reason() == Some(StopReason::LeaseLost) {
-        return finish_stopped(worker, &job, flags.reason()).await;
+        return finish_stopped(worker, &job, &flags).await;
     }
     let Some(outcome) = state.outcome() else {
         return worker
-            .fail(&job, "the GA finished without a generation")
+            .fail(&job, &flags, "the GA finished without a generation")
             .await;
     };
     let params = match from_genome_of(&outcome.best_genome, fitness.base(), fitness.genes()) {
         Ok(p) => ControllerConfig::GeneticFuzzy(p).params_json(),
         Err(e) => {
             return worker
-                .fail(&job, &format!("invalid best genome: {e}"))
+                .fail(&job, &flags, &format!("invalid best genome: {e}"))
                 .await;
         }
     };
@@ -283,14 +287,22 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
         source: json!({ "tuning_job": id }),
         owner: job.record.owner.clone(),
     };
-    match worker
-        .store
-        .complete_tuning(&id, &job.lease_token, &result, &controller)
-        .await
-    {
+    let completed = worker
+        .write("storing the tuning result", &job, &flags, || {
+            worker
+                .store
+                .complete_tuning(&id, &job.lease_token, &result, &controller)
+        })
+        .await;
+    keeper.stop();
+    match completed {
         Ok(Some(c)) => tracing::info!(job_id = %id, controller_id = %c.id, "tuning completed"),
         Ok(None) => tracing::warn!(job_id = %id, "tuning lease lost at completion"),
-        Err(e) => tracing::error!(job_id = %id, error = %e, "storing the tuning result failed"),
+        Err(gave) => {
+            worker
+                .gave_up(&job, &flags, "storing the tuning result", gave)
+                .await
+        }
     }
     worker.hub.notify_changed();
 }

@@ -57,6 +57,26 @@ pub async fn spawn_app_with_http(limits: Limits, http: HttpConfig) -> TestApp {
     }
 }
 
+/// A running service on the SQLite file at `database` (which the caller
+/// owns: a small filesystem, a file from an earlier run).
+pub async fn spawn_app_on_file(database: &std::path::Path, limits: Limits) -> TestApp {
+    let config = ServiceConfig {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        database: database.to_owned().into(),
+        limits,
+        metrics_listen: None,
+        http: HttpConfig::default(),
+    };
+    let service = Service::start(config).await.expect("service starts");
+    TestApp {
+        base: format!("http://{}", service.addr()),
+        client: reqwest::Client::new(),
+        service: Some(service),
+        _dir: tempfile::tempdir().expect("temporary directory"),
+        _pg: None,
+    }
+}
+
 /// A running service on a fresh PostgreSQL database; `None` (after a loud
 /// message) when PostgreSQL is absent and not required.
 pub async fn spawn_app_on_postgres(test: &str, limits: Limits) -> Option<TestApp> {

@@ -8,12 +8,14 @@ mod helpers;
 mod pg;
 
 mod access;
+mod blips;
 mod caching;
 mod comparisons;
 mod concurrency;
 mod connections;
 mod contract;
 mod controllers;
+mod disk_full;
 mod episodes;
 mod errors;
 mod fail_closed;
