@@ -699,6 +699,21 @@ async fn an_expired_lease_is_requeued_and_the_stale_token_can_no_longer_write(db
     assert!(!store.complete(&id, t, &json!("stale")).await.unwrap());
     assert!(!store.fail(&id, t, "stale").await.unwrap());
     assert!(!store.acknowledge_cancel(&id, t).await.unwrap());
+    assert!(!store.release(&id, t).await.unwrap());
+    assert_eq!(
+        store
+            .publish_chunks(&id, t, 0, &[json!({"stale": true})])
+            .await
+            .unwrap(),
+        None
+    );
+    assert!(store.round_chunks(&id, 0).await.unwrap().is_empty());
+    assert!(
+        !store
+            .complete_round(&id, t, &json!({"results": []}))
+            .await
+            .unwrap()
+    );
     let controller = NewController {
         kind: "k".into(),
         params: json!({}),

@@ -206,6 +206,8 @@ impl Workers {
             chunk_genomes: limits.chunk_genomes.max(1),
         };
         let process = uuid::Uuid::new_v4().simple().to_string();
+        // Its workers' names start with this: the `lease_owner` of what they hold.
+        tracing::info!(process = %&process[..8], "workers started");
         let mut tasks = JoinSet::new();
         for (kind, count) in [
             (JobKind::Episode, limits.episode_workers),
@@ -289,59 +291,52 @@ async fn claim_loop(worker: Worker, kind: JobKind) {
     }
 }
 
-/// Where the reaper stands with the database (see [`reap_loop`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Reaper {
-    /// Reaping every half lease.
-    Reaping,
-    /// The database was away at the last look.
-    Outage,
-    /// It is back since this instant; reaping resumes one lease later.
-    Grace(tokio::time::Instant),
-}
-
 async fn reap_loop(worker: Worker) {
     let period = (worker.lease / 2).max(Duration::from_millis(100));
-    let mut state = Reaper::Reaping;
+    // Reaping from the start: the start-up reap has just run.
+    let mut healthy_since = tokio::time::Instant::now()
+        .checked_sub(worker.lease)
+        .unwrap_or_else(tokio::time::Instant::now);
     loop {
         tokio::select! {
             _ = worker.shutdown.cancelled() => return,
             _ = tokio::time::sleep(period) => {}
         }
-        state = reap_once(&worker, state).await;
+        reap_once(&worker, period, &mut healthy_since).await;
     }
 }
 
 /// One turn of the reaper. After the database was away (a restart, a cut
 /// link, a full disk), every lease held across the outage has run out by
 /// the stored clock, including those of live workers that could not
-/// heartbeat. So once it answers again the reaper waits one lease before
-/// reaping: live workers renew meanwhile (their writes are retried,
-/// `retry`), and only the leases of workers that are really gone are taken
-/// — a blip costs no job an attempt. The fencing does not depend on this:
-/// a worker whose lease was taken writes nothing (every write names its
-/// token).
-async fn reap_once(worker: &Worker, state: Reaper) -> Reaper {
+/// heartbeat. So the reaper takes leases only once it has reached the
+/// database promptly for a whole lease (`healthy_since`): live workers
+/// renew meanwhile (their writes are retried, `retry`), and only the
+/// leases of workers that are really gone are taken — a blip costs no job
+/// an attempt. The database counts as away when a ping fails or takes
+/// longer than `period` (half a lease): a pool waiting for a restarting
+/// server answers late, not with an error. The fencing does not depend on
+/// this: a worker whose lease was taken writes nothing (every write names
+/// its token).
+async fn reap_once(worker: &Worker, period: Duration, healthy_since: &mut tokio::time::Instant) {
+    let asked = tokio::time::Instant::now();
+    let pinged = worker.store.ping().await;
     let now = tokio::time::Instant::now();
-    match state {
-        Reaper::Grace(since) if now < since + worker.lease => {
-            return match worker.store.ping().await {
-                Ok(()) => state,
-                Err(_) => Reaper::Outage,
-            };
+    if let Err(e) = &pinged {
+        retry::count(e);
+    }
+    if pinged.is_err() || now - asked > period {
+        if now - *healthy_since >= worker.lease {
+            tracing::warn!(
+                waited_ms = (now - asked).as_millis() as u64,
+                "the database is away or slow; leases are taken again one lease after it answers promptly"
+            );
         }
-        Reaper::Outage => {
-            return match worker.store.ping().await {
-                Ok(()) => {
-                    tracing::info!(
-                        "the database answers again; reaping resumes after one lease, so live workers renew first"
-                    );
-                    Reaper::Grace(now)
-                }
-                Err(_) => Reaper::Outage,
-            };
-        }
-        Reaper::Grace(_) | Reaper::Reaping => {}
+        *healthy_since = now;
+        return;
+    }
+    if now - *healthy_since < worker.lease {
+        return;
     }
     match worker.store.reap_expired().await {
         Ok(0) => {}
@@ -350,16 +345,13 @@ async fn reap_once(worker: &Worker, state: Reaper) -> Reaper {
             worker.hub.notify_queued();
         }
         Err(e) => {
+            retry::count(&e);
             tracing::warn!(error = %e, "reap failed");
-            if retry::count(&e).is_some() {
-                return Reaper::Outage;
-            }
         }
     }
     if reap_chunks(&worker.store).await {
         worker.hub.notify_queued();
     }
-    Reaper::Reaping
 }
 
 /// The reaper's share for work chunks; `true` if chunks became claimable

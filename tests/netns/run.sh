@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The multi-host test (issue 13): one API process and two worker processes,
+# The multi-host test (issue 13) and the chaos run (issue 28, chaos.py): one
+# API process and two worker processes,
 # each on its own "host" — a network namespace with its own address — and a
 # PostgreSQL server on a fourth, all joined by veth pairs on one bridge.
 #
@@ -100,10 +101,9 @@ chown postgres: "$pgdir"
 runuser -u postgres -- "$PGBIN/initdb" -D "$pgdir/data" -U root -A trust -E UTF8 --no-sync \
     >"$work/initdb.log" 2>&1 || { cat "$work/initdb.log"; unavailable "initdb failed"; }
 echo "host all all $NET.0/24 trust" >>"$pgdir/data/pg_hba.conf"
-if ! ip netns exec "cds$T-db" runuser -u postgres -- "$PGBIN/pg_ctl" -D "$pgdir/data" \
-        -l "$pgdir/server.log" -w -t 60 \
-        -o "-c listen_addresses=${IP[db]} -c port=5432 -c unix_socket_directories=$pgdir -c fsync=off" \
-        start >/dev/null; then
+pgopts="-c listen_addresses=${IP[db]} -c port=5432 -c unix_socket_directories=$pgdir -c fsync=off"
+pgctl="ip netns exec cds$T-db runuser -u postgres -- $PGBIN/pg_ctl -D $pgdir/data -l $pgdir/server.log -w -t 60"
+if ! $pgctl -o "$pgopts" start >/dev/null; then
     cat "$pgdir/server.log"
     unavailable "the throwaway PostgreSQL cluster did not start"
 fi
@@ -117,6 +117,23 @@ python3 tests/netns/driver.py --bin "$BIN" --work "$work" --database "$DATABASE"
     --victim "${VICTIM:-coordinator}" &
 driver=$!
 status=0
+wait "$driver" || status=$?
+driver=
+[ "$status" = 0 ] || exit "$status"
+
+# The chaos run (issue 28), on the same hosts with a database of its own:
+# PostgreSQL restarted twice (a fast stop, 2.5 s down, as long as a loaded
+# server's restart took in the report), a worker SIGKILLed and restarted, the other
+# worker's link cut for longer than the lease, the API SIGKILLed and
+# restarted; every job must complete exactly once, as one SQLite process
+# computes it. CHAOS=0 skips it.
+[ "${CHAOS:-1}" = 0 ] && exit 0
+ip netns exec "cds$T-api" psql -q -h "${IP[db]}" -U root -d postgres -c "CREATE DATABASE culdesac_chaos"
+python3 tests/netns/chaos.py --bin "$BIN" --work "$work" --database "postgres://root@${IP[db]}:5432/culdesac_chaos" \
+    --api "cds$T-api=${IP[api]}" --worker "w1=cds$T-w1=${IP[w1]}" --worker "w2=cds$T-w2=${IP[w2]}" \
+    --restart-db "$pgctl -m fast stop && sleep 2.5 && $pgctl -o '$pgopts' start" \
+    --link-down "ip link set cds${T}w2 down" --link-up "ip link set cds${T}w2 up" &
+driver=$!
 wait "$driver" || status=$?
 driver=
 exit "$status"
