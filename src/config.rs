@@ -57,7 +57,7 @@ pub struct Limits {
     pub retry_after_secs: u64,
     /// How long a request body may take to arrive once its handler starts
     /// reading it; later is 408 with `Connection: close`. Keep it shorter
-    /// than the 60 s handler timeout ([`crate::api::REQUEST_TIMEOUT`]), which
+    /// than the 60 s handler timeout ([`REQUEST_TIMEOUT`]), which
     /// answers 503 instead.
     pub body_read_timeout: Duration,
     /// Serve requests without a key even when keys exist (as the anonymous
@@ -225,8 +225,15 @@ pub const DEFAULT_LEASE: Duration = Duration::from_secs(15);
 /// (some 300 bytes a sample), and every episode of up to 99 999 steps —
 /// more than three times the default step limit — stored whole.
 pub const DEFAULT_MAX_STORED_SAMPLES: u64 = 100_000;
-/// Default body read timeout.
-pub const DEFAULT_BODY_READ_TIMEOUT: Duration = crate::api::DEFAULT_BODY_READ_TIMEOUT;
+/// How long a request body may take to arrive, counted from when its handler
+/// starts reading it, unless the router sets another (`serve
+/// --body-read-timeout-ms`).
+pub const DEFAULT_BODY_READ_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// How long a non-streaming request may take before it is answered 503.
+/// (The timeout covers producing the response head; streamed bodies — SSE,
+/// NDJSON — are not cut.)
+pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
 
 impl Default for Limits {
     fn default() -> Self {

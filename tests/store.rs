@@ -953,6 +953,15 @@ async fn generations_store_event_checkpoint_and_progress_together_and_resume_aft
             .unwrap();
         assert_eq!(seq, Some(generation));
     }
+    // The last generation sent again (a retry whose first try committed,
+    // its answer lost with the connection): stored already, no second event.
+    let event = json!({ "generation": 5, "best_fitness": 0.5 });
+    let state = json!({ "generation": 5, "population": [[0.1, 0.2], [0.3, 1e-17]] });
+    let again = store
+        .checkpoint_generation(&id, &job.lease_token, &event, &state, &event)
+        .await
+        .unwrap();
+    assert_eq!(again, Some(5));
     let events = store.list_events(&id, None).await.unwrap();
     assert_eq!(
         events.iter().map(|e| e.seq).collect::<Vec<_>>(),
@@ -1086,6 +1095,22 @@ async fn trajectory_chunks_round_trip_in_order_while_the_episode_runs(db: TestDb
             "{attempt}/{seq}: {err:?}"
         );
     }
+    // The last chunk sent again with its bytes (a retry whose first try
+    // committed, its answer lost with the connection) is stored already;
+    // with other bytes it is a conflict.
+    assert!(
+        store
+            .append_trajectory_chunk(&id, &job.lease_token, 1, 9, 3, &chunk(9))
+            .await
+            .unwrap()
+    );
+    let err = store
+        .append_trajectory_chunk(&id, &job.lease_token, 1, 9, 3, &chunk(8))
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Conflict(_)), "{err:?}");
+    let again = store.trajectory_summary(&id).await.unwrap().unwrap();
+    assert_eq!(again, summary, "nothing stored twice");
     assert_eq!(store.trajectory_chunks(&id, 9, 100).await.unwrap().len(), 1);
     assert_eq!(
         store.trajectory_chunks("missing", 0, 100).await.unwrap(),

@@ -584,9 +584,9 @@ impl IntoResponse for ApiError {
 /// The body size limit, in bytes (8 MiB: a 2048 × 2048 occupancy grid fits).
 pub const MAX_BODY_BYTES: usize = 8 * 1024 * 1024;
 
-/// How long a request body may take to arrive, counted from when its handler
-/// starts reading it, unless the router sets another ([`BodyReadTimeout`]).
-pub const DEFAULT_BODY_READ_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long a request body may take to arrive, unless the router sets
+/// another ([`BodyReadTimeout`]); configuration's constant.
+pub use crate::config::DEFAULT_BODY_READ_TIMEOUT;
 
 /// The body read timeout in force, as a request extension (the router inserts
 /// the configured one).

@@ -90,7 +90,6 @@ pub use metrics::metrics_only as metrics_router;
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-use std::time::Duration;
 
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, StatusCode, Uri};
@@ -110,10 +109,9 @@ use crate::config::Limits;
 use crate::jobs::Hub;
 use crate::store::{JobStatus, Store};
 
-/// How long a non-streaming request may take before it is answered 503.
-/// (The timeout covers producing the response head; streamed bodies — SSE,
-/// NDJSON — are not cut.)
-pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
+/// How long a non-streaming request may take before it is answered 503
+/// (configuration's constant).
+pub use crate::config::REQUEST_TIMEOUT;
 
 /// What every handler can reach.
 #[derive(Clone)]

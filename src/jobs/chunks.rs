@@ -237,12 +237,13 @@ async fn run_chunk(worker: &Worker, chunk: ClaimedChunk, evaluator: Arc<Evaluato
     };
     match (computed, why) {
         (Ok(Ok(Some(result))), None | Some(ChunkStop::Shutdown)) => {
-            // The heartbeats have stopped: the result lands within the
-            // chunk's lease, retried through a blip while it lasts.
+            // Retried through a blip; a chunk whose lease was taken
+            // meanwhile matches nothing (its token), and is done by another.
             let stored = retry::write(
                 "storing a chunk",
                 &key.job_id,
                 &lease,
+                &|| false,
                 retry::RETRY_BUDGET,
                 &worker.shutdown,
                 || {

@@ -164,7 +164,6 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
             worker.store.complete_round(&id, &job.lease_token, &table)
         })
         .await;
-    keeper.stop();
     match completed {
         Ok(true) => tracing::info!(job_id = %id, rows = rows_len(&table), "comparison completed"),
         Ok(false) => tracing::warn!(job_id = %id, "comparison lease lost at completion"),

@@ -320,7 +320,6 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                     worker.store.complete(&id, &job.lease_token, &result)
                 })
                 .await;
-            keeper.stop();
             match completed {
                 Ok(true) => {
                     tracing::info!(job_id = %id, outcome = outcome.as_str(), "episode completed")

@@ -70,6 +70,11 @@ impl StopFlags {
         self.raise(StopReason::LeaseLost);
     }
 
+    /// Whether a heartbeat (or a lease-guarded write) found the lease taken.
+    pub fn lease_is_lost(&self) -> bool {
+        self.lost.load(Ordering::Acquire)
+    }
+
     /// Whether the work should stop.
     pub fn should_stop(&self) -> bool {
         self.stop.load(Ordering::Acquire)
@@ -163,11 +168,11 @@ impl LeaseKeeper {
     pub fn flags(&self) -> Arc<StopFlags> {
         Arc::clone(&self.flags)
     }
-
-    /// Stops heartbeating (as dropping it does).
-    pub fn stop(self) {}
 }
 
+/// Dropping the keeper stops the heartbeats: a job's `run` keeps it until
+/// its last write has landed (or given up), so the lease stays renewed
+/// while a final write is retried.
 impl Drop for LeaseKeeper {
     fn drop(&mut self) {
         self.task.abort();

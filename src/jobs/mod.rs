@@ -90,11 +90,13 @@ impl Worker {
     where
         F: Future<Output = Result<T, StoreError>>,
     {
+        let lost = || flags.lease_is_lost();
         let budget = retry::RETRY_BUDGET;
         retry::write(
             what,
             &job.record.id,
             &flags.lease,
+            &lost,
             budget,
             &self.shutdown,
             op,
@@ -120,7 +122,7 @@ impl Worker {
     }
 
     /// A write of `job` gave up: the job fails if the error was permanent
-    /// or outlasted the retry budget, and otherwise (its lease ran out, the
+    /// or outlasted the retry budget, and otherwise (its lease was taken, the
     /// process is stopping) is left for the reaper to hand on, writing
     /// nothing more.
     async fn gave_up(&self, job: &ClaimedJob, flags: &StopFlags, what: &str, gave: GaveUp) {
@@ -293,10 +295,9 @@ async fn claim_loop(worker: Worker, kind: JobKind) {
 
 async fn reap_loop(worker: Worker) {
     let period = (worker.lease / 2).max(Duration::from_millis(100));
-    // Reaping from the start: the start-up reap has just run.
-    let mut healthy_since = tokio::time::Instant::now()
-        .checked_sub(worker.lease)
-        .unwrap_or_else(tokio::time::Instant::now);
+    // The start-up reap has just run; the next one waits a lease, as after
+    // an outage (this process may be starting right after one).
+    let mut healthy_since = tokio::time::Instant::now();
     loop {
         tokio::select! {
             _ = worker.shutdown.cancelled() => return,
@@ -314,10 +315,15 @@ async fn reap_loop(worker: Worker) {
 /// renew meanwhile (their writes are retried, `retry`), and only the
 /// leases of workers that are really gone are taken — a blip costs no job
 /// an attempt. The database counts as away when a ping fails or takes
-/// longer than `period` (half a lease): a pool waiting for a restarting
-/// server answers late, not with an error. The fencing does not depend on
-/// this: a worker whose lease was taken writes nothing (every write names
-/// its token).
+/// longer than `period` (half a lease) — a pool waiting for a restarting
+/// server answers late, not with an error — and when the reap itself fails
+/// with a transient error (a full disk answers pings). The fencing does not
+/// depend on this: a worker whose lease was taken writes nothing (every
+/// write names its token). A process that starts right after an outage
+/// runs its start-up reap at once (`Workers::start`, so a killed server's
+/// own jobs are requeued before it claims): that one may take a live
+/// worker's lease that has not been renewed yet, which costs the job an
+/// attempt, never a result.
 async fn reap_once(worker: &Worker, period: Duration, healthy_since: &mut tokio::time::Instant) {
     let asked = tokio::time::Instant::now();
     let pinged = worker.store.ping().await;
@@ -345,8 +351,13 @@ async fn reap_once(worker: &Worker, period: Duration, healthy_since: &mut tokio:
             worker.hub.notify_queued();
         }
         Err(e) => {
-            retry::count(&e);
             tracing::warn!(error = %e, "reap failed");
+            // A ping can answer while writes cannot (a full disk): that is
+            // an outage too, and heartbeats failed with it.
+            if retry::count(&e).is_some() {
+                *healthy_since = tokio::time::Instant::now();
+                return;
+            }
         }
     }
     if reap_chunks(&worker.store).await {

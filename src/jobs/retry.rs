@@ -3,16 +3,23 @@
 //! full disk) is retried with bounded exponential backoff for as long as
 //! the writer still holds its lease; a permanent one is not retried.
 //!
-//! Why the lease bounds the retries: a lease-holder that cannot reach the
-//! database cannot heartbeat either, so once its lease has run out by its
-//! own clock the reaper of some process may already have handed the job to
-//! another worker. Writing on would be harmless (every lease-holder's write
-//! names its lease token in the same statement, so a stale one matches
-//! nothing), but pointless; the writer stops quietly and the job resumes
-//! elsewhere, as after a crash. While the lease is held, the retries are
-//! bounded by [`RETRY_BUDGET`] too: a database that answers heartbeats but
-//! keeps refusing one write for that long is not having a blip, and the job
-//! fails with an error that says so.
+//! "Holds its lease" is the store's rule: the reaper, not the clock, takes
+//! a lease away. While the database is away nobody can reap, and once it is
+//! back reapers wait one lease (`jobs::reap_once`) while the job's
+//! heartbeats renew it; so a writer retries on through an outage, and the
+//! first try after it either lands or finds its lease token replaced
+//! (`false`/`None`: the lease is lost, and the writer stops quietly while
+//! another worker resumes the job, as after a crash). Every write names its
+//! token in the same statement, so a stale writer can change nothing.
+//!
+//! The retries are bounded by [`RETRY_BUDGET`]. At its end, the writer's
+//! [`LeaseClock`] says which case it is in: heartbeats still land (the
+//! database answers, but keeps refusing this one write: not a blip), and
+//! the job fails with an error that says so; or none has landed for a lease
+//! (the database has been away that long), and the writer stops quietly,
+//! the job to be resumed once the database is back. Each try is also
+//! bounded ([`TRY_TIMEOUT`]): a statement stuck on a silent network path
+//! counts as a lost connection.
 //!
 //! Every retry counts in `culdesac_db_retries_total{reason}`.
 
@@ -31,10 +38,16 @@ pub const FIRST_BACKOFF: Duration = Duration::from_millis(50);
 /// The longest wait between two tries.
 pub const MAX_BACKOFF: Duration = Duration::from_secs(2);
 
-/// How long one write is retried while its lease is still held, before the
-/// job fails with the transient error (60 s: longer than a PostgreSQL
-/// restart or a failover, shorter than an outage worth paging for).
+/// How long one write is retried, before the job fails with the transient
+/// error (if its heartbeats land) or is left to be resumed (if they do not):
+/// 60 s, longer than a PostgreSQL restart or a failover, shorter than an
+/// outage worth paging for.
 pub const RETRY_BUDGET: Duration = Duration::from_secs(60);
+
+/// How long one try may take before it counts as a lost connection (a
+/// statement whose packets go nowhere waits for TCP's own timeout, many
+/// minutes).
+pub const TRY_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Until when a lease is surely ours: the time its last renewal was sent
 /// plus the lease. The reaper takes a lease only once its stored expiry has
@@ -79,11 +92,12 @@ impl LeaseClock {
 pub enum GaveUp {
     /// A permanent error: fail the job with it.
     Permanent(StoreError),
-    /// Still transient after the retry budget (the second field) with the
-    /// lease held: fail the job, saying so.
+    /// Still transient after the retry budget (the second field) while
+    /// heartbeats land: fail the job, saying so.
     Exhausted(StoreError, Duration),
-    /// The lease ran out while retrying: write nothing more, the job
-    /// resumes elsewhere.
+    /// The lease is lost (a heartbeat found it taken), or no heartbeat has
+    /// landed for a lease by the end of the budget: write nothing more, the
+    /// job resumes elsewhere.
     LeaseExpired(StoreError),
     /// The process is shutting down: write nothing more, the job's lease
     /// runs out and it resumes after the restart.
@@ -108,13 +122,15 @@ impl GaveUp {
 }
 
 /// Runs `op` until it succeeds, retrying a transient error after a backoff
-/// (50 ms doubling to 2 s) while `lease` is held, `budget` (the service uses
-/// [`RETRY_BUDGET`]) lasts and the process is not shutting down. `what` and
-/// `job_id` go into the logs.
+/// (50 ms doubling to 2 s) until `lost()` says the lease was taken, `budget`
+/// (the service uses [`RETRY_BUDGET`]) runs out or the process shuts down.
+/// `lease` decides what the end of the budget means (see the module docs).
+/// `what` and `job_id` go into the logs.
 pub async fn write<T, F>(
     what: &'static str,
     job_id: &str,
     lease: &LeaseClock,
+    lost: &(dyn Fn() -> bool + Sync),
     budget: Duration,
     shutdown: &CancellationToken,
     mut op: impl FnMut() -> F,
@@ -126,8 +142,13 @@ where
     let mut backoff = FIRST_BACKOFF;
     let mut tries = 0u32;
     loop {
-        let error = match op().await {
-            Ok(done) => {
+        let tried = tokio::select! {
+            _ = shutdown.cancelled() => None,
+            tried = tokio::time::timeout(TRY_TIMEOUT, op()) => Some(tried),
+        };
+        let error = match tried {
+            None => return Err(GaveUp::Shutdown(timed_out())),
+            Some(Ok(Ok(done))) => {
                 if tries > 0 {
                     tracing::info!(
                         job_id,
@@ -138,7 +159,8 @@ where
                 }
                 return Ok(done);
             }
-            Err(e) => e,
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => timed_out(),
         };
         let Some(reason) = error.transient() else {
             return Err(GaveUp::Permanent(error));
@@ -146,12 +168,15 @@ where
         if shutdown.is_cancelled() {
             return Err(GaveUp::Shutdown(error));
         }
-        if !lease.held() {
-            tracing::warn!(job_id, what, error = %error, "lease ran out while the database was away; leaving the job to be resumed");
+        if lost() {
             return Err(GaveUp::LeaseExpired(error));
         }
         if started.elapsed() + backoff > budget {
-            return Err(GaveUp::Exhausted(error, budget));
+            if lease.held() {
+                return Err(GaveUp::Exhausted(error, budget));
+            }
+            tracing::warn!(job_id, what, error = %error, "the database stayed away past the retry budget; leaving the job to be resumed");
+            return Err(GaveUp::LeaseExpired(error));
         }
         crate::metrics::db_retry(reason.as_str());
         tries += 1;
@@ -162,6 +187,14 @@ where
         }
         backoff = (backoff * 2).min(MAX_BACKOFF);
     }
+}
+
+/// A try that outlived [`TRY_TIMEOUT`], as the error of a lost connection.
+fn timed_out() -> StoreError {
+    StoreError::Database(sqlx::Error::Io(std::io::Error::new(
+        std::io::ErrorKind::TimedOut,
+        "no answer from the database within the try timeout",
+    )))
 }
 
 /// Counts a transient failure of a call that its loop makes again anyway
@@ -187,9 +220,15 @@ mod tests {
     }
 
     async fn failing(lease: &LeaseClock, budget: Duration, shutdown: &CancellationToken) -> GaveUp {
-        write("a test write", "job", lease, budget, shutdown, || {
-            std::future::ready(Err::<(), _>(dropped()))
-        })
+        write(
+            "a test write",
+            "job",
+            lease,
+            &|| false,
+            budget,
+            shutdown,
+            || std::future::ready(Err::<(), _>(dropped())),
+        )
         .await
         .unwrap_err()
     }
@@ -202,6 +241,7 @@ mod tests {
             "a test write",
             "job",
             &lease,
+            &|| false,
             RETRY_BUDGET,
             &CancellationToken::new(),
             || {
@@ -223,6 +263,7 @@ mod tests {
             "a test write",
             "job",
             &lease,
+            &|| false,
             RETRY_BUDGET,
             &CancellationToken::new(),
             || {
@@ -238,12 +279,47 @@ mod tests {
     }
 
     #[tokio::test]
-    async fn retries_stop_quietly_once_the_lease_runs_out() {
+    async fn retries_go_on_past_the_lease_and_stop_quietly_when_the_database_stays_away() {
+        // No heartbeat lands: the lease runs out at 300 ms, the retries go
+        // on (no reaper can take it while the database is away), and at the
+        // end of the budget the writer leaves the job to be resumed.
         let lease = LeaseClock::new(Duration::from_millis(300));
-        let gave = failing(&lease, RETRY_BUDGET, &CancellationToken::new()).await;
+        let start = Instant::now();
+        let gave = failing(&lease, Duration::from_secs(1), &CancellationToken::new()).await;
         assert!(matches!(gave, GaveUp::LeaseExpired(_)), "{gave:?}");
         assert!(gave.job_error("storing x").is_none(), "no stored error");
+        assert!(
+            start.elapsed() >= Duration::from_millis(700),
+            "retried past the lease"
+        );
         assert!(!lease.held());
+    }
+
+    #[tokio::test]
+    async fn a_lease_found_taken_ends_the_retries() {
+        let lease = LeaseClock::new(Duration::from_secs(30));
+        let mut calls = 0;
+        let gave = write(
+            "a test write",
+            "job",
+            &lease,
+            &|| true,
+            RETRY_BUDGET,
+            &CancellationToken::new(),
+            || {
+                calls += 1;
+                std::future::ready(Err::<(), _>(dropped()))
+            },
+        )
+        .await
+        .unwrap_err();
+        assert_eq!(calls, 1);
+        assert!(matches!(gave, GaveUp::LeaseExpired(_)), "{gave:?}");
+    }
+
+    #[tokio::test]
+    async fn a_try_that_never_answers_counts_as_a_lost_connection() {
+        assert_eq!(timed_out().transient(), Some(Transient::Connection));
     }
 
     #[tokio::test]

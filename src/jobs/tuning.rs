@@ -294,7 +294,6 @@ pub(super) async fn run(worker: &Worker, job: ClaimedJob) {
                 .complete_tuning(&id, &job.lease_token, &result, &controller)
         })
         .await;
-    keeper.stop();
     match completed {
         Ok(Some(c)) => tracing::info!(job_id = %id, controller_id = %c.id, "tuning completed"),
         Ok(None) => tracing::warn!(job_id = %id, "tuning lease lost at completion"),

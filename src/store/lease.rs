@@ -237,7 +237,9 @@ impl Store {
     /// job's event log (type `"generation"`), replaces the checkpoint with
     /// `state` and the progress with `progress`, and deletes the job's work
     /// chunks (the generation's evaluations, now reduced). Returns the event's sequence
-    /// number, or `None` (and stores nothing) if the lease is lost.
+    /// number, or `None` (and stores nothing) if the lease is lost. The
+    /// generation stored last sent again (the same event: a retry after a
+    /// commit whose answer was lost) stores nothing and returns its number.
     pub async fn checkpoint_generation(
         &self,
         id: &str,
@@ -265,6 +267,22 @@ impl Store {
                 == 1;
             if !held {
                 return Ok(None);
+            }
+            // The generation stored already: a retry whose first try
+            // committed but whose answer was lost with the connection.
+            let last: Option<(i64, String)> = sqlx::query_as(
+                "SELECT e.seq, e.data FROM job_checkpoints c
+                 JOIN job_events e ON e.job_id = c.job_id AND e.seq = c.event_seq
+                 WHERE c.job_id = $1",
+            )
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if let Some((seq, data)) = last
+                && data == clock::json_text(event)
+            {
+                tx.rollback().await?;
+                return Ok(Some(seq));
             }
             let seq: i64 = sqlx::query_scalar(super::events::INSERT)
                 .bind(id)

@@ -61,8 +61,10 @@ fn to_u32(value: i64, what: &str) -> Result<u32, StoreError> {
 impl Store {
     /// Appends chunk `seq` of `attempt` to a running job's trajectory and
     /// updates the summary, in one transaction. Returns `false` (and stores
-    /// nothing) if the lease is lost. A `seq` other than the next number, or
-    /// an `attempt` other than the lease's, is a [`StoreError::Conflict`].
+    /// nothing) if the lease is lost. The last stored chunk sent again, the
+    /// same bytes (a retry after a commit whose answer was lost), is `true`
+    /// and stores nothing; any other `seq` than the next number, or an
+    /// `attempt` other than the lease's, is a [`StoreError::Conflict`].
     pub async fn append_trajectory_chunk(
         &self,
         job_id: &str,
@@ -102,6 +104,23 @@ impl Store {
         .bind(i64::from(attempt))
         .fetch_one(&mut *tx)
         .await?;
+        if seq + 1 == next {
+            // The same chunk again: a retry whose first try committed but
+            // whose answer was lost with the connection. Stored already.
+            let stored: Option<(i64, Vec<u8>)> = sqlx::query_as(
+                "SELECT sample_count, bytes FROM trajectory_chunks
+                 WHERE job_id = $1 AND attempt = $2 AND seq = $3",
+            )
+            .bind(job_id)
+            .bind(i64::from(attempt))
+            .bind(seq)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if stored.is_some_and(|(n, b)| n == i64::from(sample_count) && b == bytes) {
+                tx.rollback().await?;
+                return Ok(true);
+            }
+        }
         if seq != next {
             return Err(StoreError::Conflict(format!(
                 "chunk {seq} of job {job_id} out of order: the next chunk is {next}"

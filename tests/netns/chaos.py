@@ -296,22 +296,24 @@ def chaos(args):
             f"{dict(sorted(reasons.items()))} (not counting the processes SIGKILLed)")
         # What w2 held when it was cut off was taken over; its late writes
         # matched nothing (the lease token in every write), and it said so.
-        # What w2 held when it was cut off was taken over; it wrote none of
-        # it: a write that waited past its lease was dropped by w2 itself
-        # ("lease ran out"), one that reached the database after the
-        # takeover matched nothing (its lease token; "lease lost").
-        log_text = procs["w2"].log_text().splitlines()
-        by_clock = [line for line in log_text if "lease ran out" in line]
-        by_token = [line for line in log_text if "lease lost" in line]
-        assert by_clock or by_token, "w2 was cut off holding work, yet logged no write it dropped"
-        log(f"  w2 after its cut: {len(by_clock)} writes dropped when its lease ran out by its own "
-            f"clock, {len(by_token)} refused by their stale lease token; it wrote none of the work it lost")
-
         results = ([episode_result(api, j) for j in jobs[:len(episodes)]],
                    tuning_result(api, finished[f"/v1/tuning-jobs/{tuning['id']}"]),
                    comparison_result(finished[f"/v1/comparisons/{comparison['id']}"]))
         for name in ("w1", "w2"):
             assert procs[name].stop() == 0, f"{name} did not drain cleanly:\n{tail(procs[name].log)}"
+        # What w2 held when it was cut off was taken over (the SQL and the
+        # comparison with SQLite say nothing was written twice or wrong); w2
+        # says how each of its writes ended: refused for its replaced lease
+        # token ("lease lost"), given up after the retry budget, or dropped
+        # at its shutdown (a write stuck on the cut link can outlive the
+        # run's checks: TCP retransmits back off).
+        log_text = procs["w2"].log_text().splitlines()
+        by_token = [line for line in log_text if "lease lost" in line]
+        dropped = [line for line in log_text
+                   if "stayed away past the retry budget" in line or "stopped without writing" in line]
+        assert by_token or dropped, "w2 was cut off holding work, yet logged no write it did not make"
+        log(f"  w2 after its cut: {len(by_token)} writes refused by their stale lease token, "
+            f"{len(dropped)} dropped unwritten; it wrote none of the work it lost")
         return results
     except Exception:
         for name, p in procs.items():
