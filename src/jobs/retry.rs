@@ -191,10 +191,10 @@ where
 
 /// A try that outlived [`TRY_TIMEOUT`], as the error of a lost connection.
 fn timed_out() -> StoreError {
-    StoreError::Database(sqlx::Error::Io(std::io::Error::new(
+    StoreError::connection_lost(
         std::io::ErrorKind::TimedOut,
         "no answer from the database within the try timeout",
-    )))
+    )
 }
 
 /// Counts a transient failure of a call that its loop makes again anyway
@@ -213,10 +213,7 @@ mod tests {
     use super::*;
 
     fn dropped() -> StoreError {
-        StoreError::Database(sqlx::Error::Io(std::io::Error::new(
-            std::io::ErrorKind::ConnectionReset,
-            "reset",
-        )))
+        StoreError::connection_lost(std::io::ErrorKind::ConnectionReset, "reset")
     }
 
     async fn failing(lease: &LeaseClock, budget: Duration, shutdown: &CancellationToken) -> GaveUp {

@@ -154,6 +154,15 @@ impl StoreError {
         self.transient() == Some(Transient::Busy)
     }
 
+    /// A connection that broke or never answered (transient: see
+    /// [`Transient::Connection`]); for callers that give up waiting on one.
+    pub fn connection_lost(kind: std::io::ErrorKind, detail: &str) -> Self {
+        StoreError::Database(sqlx::Error::Io(std::io::Error::new(
+            kind,
+            detail.to_owned(),
+        )))
+    }
+
     pub(crate) fn not_found(entity: &'static str, id: &str) -> Self {
         StoreError::NotFound {
             entity,
