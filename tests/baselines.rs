@@ -54,7 +54,9 @@ fn zhu_yang_follows_the_wall_until_closer_than_at_contact() {
     for world in ["u", "long-wall", "snail"] {
         let (outcome, samples) = run(world, ControllerKind::ZhuYang, 1);
         assert_eq!(outcome, Some(Outcome::ReachedGoal), "{world}");
-        for (start, leave) in episodes(&samples) {
+        let eps = episodes(&samples);
+        assert!(!eps.is_empty(), "{world}: the robot never followed a wall");
+        for (start, leave) in eps {
             let at_contact = goal_distance(world, &samples[start]);
             let at_leave = goal_distance(world, &samples[leave]);
             assert!(

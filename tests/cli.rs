@@ -148,7 +148,11 @@ fn tune_writes_a_controller_that_run_accepts_and_that_does_not_lose_to_the_defau
     // The elitism invariant, true by construction: the defaults are
     // individual 0 of the first generation and the best is never lost, so
     // the training fitness cannot fall below theirs.
-    assert!(tuning["best_fitness"].as_f64() >= tuning["defaults_fitness"].as_f64());
+    let best = tuning["best_fitness"].as_f64().expect("best_fitness");
+    let defaults = tuning["defaults_fitness"]
+        .as_f64()
+        .expect("defaults_fitness");
+    assert!(best >= defaults, "{best} < {defaults}");
     assert_eq!(tuning["scenarios"], serde_json::json!(["u", "corner"]));
     let path = dir.path().join("c.json");
     let v = stdout_json(&culdesac(&[

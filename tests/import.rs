@@ -9,36 +9,12 @@
 
 use culdesac::import::{self, ImportError, Problem, ProblemChecker};
 use culdesac::world::GridSpec;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const MAPS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/maps");
-
-/// Whether the `CI` environment variable asks for a CI run (set, and not
-/// empty, `0` or `false`).
-fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && !v.eq_ignore_ascii_case("false"))
-}
-
-/// The shared file or folder `rel`, or `None` (reported as skipped) if
-/// absent; in CI an absent map is a failure.
-fn shared(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(MAPS).join(rel);
-    if p.exists() {
-        return Some(p);
-    }
-    let why = format!(
-        "{} is absent (the shared maps live beside the repository)",
-        p.display()
-    );
-    assert!(!in_ci(), "CI is set, but {why}");
-    // Not `println!`: the harness would capture that and show nothing. One
-    // write, so the line does not interleave with the harness's own.
-    let test = std::thread::current().name().unwrap_or("?").to_owned();
-    let _ = std::io::stderr().write_all(format!("SKIPPED {test}: {why}\n").as_bytes());
-    None
-}
+#[path = "support/maps.rs"]
+mod maps;
+use maps::shared;
 
 fn text(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))

@@ -122,19 +122,21 @@ impl Worker {
     }
 
     /// A write of `job` gave up: the job fails if the error was permanent
-    /// or outlasted the retry budget, and otherwise (its lease was taken, the
-    /// process is stopping) is left for the reaper to hand on, writing
-    /// nothing more.
+    /// or outlasted the retry budget; if its lease was taken (or the
+    /// database stayed away), it writes nothing more and is left for the
+    /// reaper to hand on; if the process is stopping, it is handed back.
     async fn gave_up(&self, job: &ClaimedJob, flags: &StopFlags, what: &str, gave: GaveUp) {
-        match gave.job_error(what) {
-            Some(error) => self.fail(job, flags, &error).await,
-            None => {
-                flags.lease_lost();
-                tracing::warn!(
-                    job_id = %job.record.id, what, reason = ?gave,
-                    "stopped without writing: the job resumes after its lease expires"
-                );
-            }
+        if let Some(error) = gave.job_error(what) {
+            return self.fail(job, flags, &error).await;
+        }
+        tracing::warn!(
+            job_id = %job.record.id, what, reason = ?gave,
+            "stopped without writing: the job resumes after its lease expires"
+        );
+        match gave {
+            // Shutting down: hand the job back if the database lets us.
+            GaveUp::Shutdown(_) => finish_stopped(self, job, flags).await,
+            _ => flags.lease_lost(),
         }
     }
 }

@@ -221,14 +221,14 @@ async fn a_ros_map_with_its_pgm_in_base64_is_imported() {
 
 #[tokio::test]
 async fn the_shared_barn_problem_imports_as_one_scenario() {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/maps/barn/maps");
-    let (Ok(json_text), Ok(map)) = (
-        std::fs::read_to_string(format!("{dir}/barn_000.json")),
-        std::fs::read_to_string(format!("{dir}/barn_000.txt")),
+    let (Some(json_path), Some(map_path)) = (
+        crate::maps::shared("barn/maps/barn_000.json"),
+        crate::maps::shared("barn/maps/barn_000.txt"),
     ) else {
-        println!("skipped: {dir}/barn_000.json and .txt are not there");
         return;
     };
+    let json_text = std::fs::read_to_string(json_path).unwrap();
+    let map = std::fs::read_to_string(map_path).unwrap();
     let app = spawn_app().await;
     let r = import(&app, &json!({"content": json_text, "barn_map": map})).await;
     assert_eq!(r.status(), 201, "{:?}", r.text().await);

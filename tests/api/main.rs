@@ -4,6 +4,8 @@
 //! multi-process tests run the built binary and kill it.
 
 mod helpers;
+#[path = "../support/maps.rs"]
+mod maps;
 #[path = "../support/postgres.rs"]
 mod pg;
 

@@ -194,7 +194,8 @@ async fn killed_and_resumed(request: Value) {
     let job = server.post("/v1/tuning-jobs", &request).await;
     let id = job["id"].as_str().unwrap().to_owned();
     let path = format!("/v1/tuning-jobs/{id}");
-    let before = server.wait_for(&path, running_mid_job).await;
+    // Killed mid-job: running, with a generation stored and more to go.
+    server.wait_for(&path, running_mid_job).await;
     server.kill();
 
     // Second life on the same file.
@@ -205,7 +206,6 @@ async fn killed_and_resumed(request: Value) {
         job["attempts"].as_u64().unwrap() >= 2,
         "the kill interrupted the job: {job}"
     );
-    assert!(before["progress"]["generation"].as_u64() < Some(8));
     let controller = server
         .get(&format!(
             "/v1/controllers/{}",
