@@ -42,12 +42,12 @@ fn requests() -> Vec<(&'static str, Value)> {
     jobs
 }
 
-/// GET `path` as JSON, through the 503s of a database that is away.
-pub(crate) async fn get_through(app: &TestApp, path: &str) -> Value {
+/// GET `path`, through the 503s of a database that is away: its 200 body.
+async fn body_through(app: &TestApp, path: &str) -> reqwest::Response {
     for _ in 0..600 {
         let response = app.get(path).await;
         match response.status().as_u16() {
-            200 => return response.json().await.expect("JSON body"),
+            200 => return response,
             503 => tokio::time::sleep(Duration::from_millis(50)).await,
             other => panic!("GET {path}: {other} {}", response.text().await.unwrap()),
         }
@@ -55,17 +55,33 @@ pub(crate) async fn get_through(app: &TestApp, path: &str) -> Value {
     panic!("GET {path} stayed unavailable");
 }
 
-/// GET `path` as text (NDJSON), through 503s.
+/// GET `path` as JSON, through 503s.
+pub(crate) async fn get_through(app: &TestApp, path: &str) -> Value {
+    body_through(app, path)
+        .await
+        .json()
+        .await
+        .expect("JSON body")
+}
+
+/// GET `path` as text (NDJSON, metrics), through 503s.
 pub(crate) async fn text_through(app: &TestApp, path: &str) -> String {
-    for _ in 0..600 {
-        let response = app.get(path).await;
-        match response.status().as_u16() {
-            200 => return response.text().await.expect("body"),
-            503 => tokio::time::sleep(Duration::from_millis(50)).await,
-            other => panic!("GET {path}: {other}"),
+    body_through(app, path).await.text().await.expect("body")
+}
+
+/// The job at `path` once it has finished (polled through 503s).
+pub(crate) async fn finished_through(app: &TestApp, path: &str) -> Value {
+    for _ in 0..2400 {
+        let job = get_through(app, path).await;
+        if matches!(
+            job["status"].as_str(),
+            Some("completed" | "failed" | "cancelled")
+        ) {
+            return job;
         }
+        tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    panic!("GET {path} stayed unavailable");
+    panic!("{path} never finished");
 }
 
 /// Submits every request (through 503s) and returns the jobs' paths.
@@ -91,16 +107,7 @@ pub(crate) async fn submit_all(app: &TestApp) -> Vec<String> {
 /// What a finished job's result is, for comparing two runs: its status,
 /// outcome, metrics and result, and for an episode its whole trajectory.
 pub(crate) async fn outcome(app: &TestApp, path: &str) -> Value {
-    let job = loop {
-        let job = get_through(app, path).await;
-        if matches!(
-            job["status"].as_str(),
-            Some("completed" | "failed" | "cancelled")
-        ) {
-            break job;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    };
+    let job = finished_through(app, path).await;
     let mut kept = json!({
         "status": job["status"], "error": job["error"], "outcome": job["outcome"],
         "metrics": job["metrics"], "result": job["result"], "samples": job["samples"],
@@ -147,12 +154,17 @@ async fn jobs_outlive_their_connections_being_terminated_again_and_again() {
             cuts
         })
     };
+    for path in &paths {
+        finished_through(&app, path).await;
+    }
+    done.store(true, Ordering::Release);
+    let cuts = cutter.await.unwrap();
+    // Read once the cuts have stopped: a streamed body (the trajectory)
+    // whose connection is cut mid-way ends early, as documented.
     let mut cut_run = Vec::new();
     for path in &paths {
         cut_run.push(outcome(&app, path).await);
     }
-    done.store(true, Ordering::Release);
-    let cuts = cutter.await.unwrap();
     assert!(cuts >= 20, "only {cuts} connections were cut");
     for (path, got) in paths.iter().zip(&cut_run) {
         assert_eq!(got["status"], "completed", "{path}: {}", got["error"]);

@@ -18,7 +18,7 @@ use std::time::Duration;
 use serde_json::{Value, json};
 use sqlx::Connection;
 
-use crate::blips::{get_through, outcome};
+use crate::blips::{finished_through, get_through, outcome};
 use crate::helpers::*;
 
 /// A tmpfs of `SIZE` mounted on a temporary directory, unmounted on drop.
@@ -110,20 +110,6 @@ fn episode(seed: u64) -> Value {
     json!({"scenario_id": "snail", "seed": seed})
 }
 
-async fn wait_finished_through(app: &TestApp, path: &str) -> Value {
-    for _ in 0..1200 {
-        let job = get_through(app, path).await;
-        if matches!(
-            job["status"].as_str(),
-            Some("completed" | "failed" | "cancelled")
-        ) {
-            return job;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("{path} never finished");
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_full_disk_refuses_new_work_with_507_damages_nothing_and_recovers() {
     let Some(disk) = SmallDisk::mount() else {
@@ -180,7 +166,8 @@ async fn a_full_disk_refuses_new_work_with_507_damages_nothing_and_recovers() {
         refused["detail"].as_str().unwrap().contains("disk is full"),
         "{refused}"
     );
-    // A scenario too: 507, not 500.
+    // A scenario too: stored, or 507 (a small row may still fit in a page
+    // SQLite has free), never a 500.
     let scenario = app
         .post_json(
             "/v1/scenarios",
@@ -188,7 +175,12 @@ async fn a_full_disk_refuses_new_work_with_507_damages_nothing_and_recovers() {
                     "start": {"x": 0, "y": 0, "theta": 0}, "goal": {"x": 3, "y": 0}}),
         )
         .await;
-    assert_problem(scenario, 507).await;
+    match scenario.status().as_u16() {
+        201 => {}
+        _ => {
+            assert_problem(scenario, 507).await;
+        }
+    }
     // Reads work, and say what they said before.
     for (path, expected) in &before {
         assert_eq!(
@@ -211,7 +203,7 @@ async fn a_full_disk_refuses_new_work_with_507_damages_nothing_and_recovers() {
     accepted.push((300, format!("/v1/episodes/{after}")));
     let mut finished = Vec::new();
     for (seed, path) in &accepted {
-        let job = wait_finished_through(&app, path).await;
+        let job = finished_through(&app, path).await;
         assert!(
             job["status"] == "completed"
                 || (job["status"] == "failed"
@@ -235,7 +227,7 @@ async fn a_full_disk_refuses_new_work_with_507_damages_nothing_and_recovers() {
         finished.iter().any(|(seed, ..)| *seed == 300),
         "new work runs again once space is freed"
     );
-    let long_done = wait_finished_through(&app, &long_path).await;
+    let long_done = finished_through(&app, &long_path).await;
     assert_eq!(long_done["status"], "completed", "{}", long_done["error"]);
     assert_eq!(long_done["metrics"]["steps"], 1_000_000);
     let long_outcome = outcome(&app, &long_path).await;
