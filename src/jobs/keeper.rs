@@ -95,7 +95,7 @@ impl StopFlags {
     }
 }
 
-/// Heartbeats a claimed job until dropped or [`LeaseKeeper::stop`]ped.
+/// Heartbeats a claimed job until dropped.
 pub struct LeaseKeeper {
     flags: Arc<StopFlags>,
     task: JoinHandle<()>,

@@ -87,7 +87,7 @@ impl LeaseClock {
     }
 }
 
-/// Why [`write`] gave up.
+/// Why [`write()`] gave up.
 #[derive(Debug)]
 pub enum GaveUp {
     /// A permanent error: fail the job with it.
