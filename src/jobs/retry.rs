@@ -216,6 +216,28 @@ mod tests {
         StoreError::connection_lost(std::io::ErrorKind::ConnectionReset, "reset")
     }
 
+    /// `write` of `op` with a named test write and no shutdown.
+    async fn attempt<T, F>(
+        lease: &LeaseClock,
+        lost: &(dyn Fn() -> bool + Sync),
+        budget: Duration,
+        op: impl FnMut() -> F,
+    ) -> Result<T, GaveUp>
+    where
+        F: Future<Output = Result<T, StoreError>>,
+    {
+        write(
+            "a test write",
+            "job",
+            lease,
+            lost,
+            budget,
+            &CancellationToken::new(),
+            op,
+        )
+        .await
+    }
+
     async fn failing(lease: &LeaseClock, budget: Duration, shutdown: &CancellationToken) -> GaveUp {
         write(
             "a test write",
@@ -234,19 +256,11 @@ mod tests {
     async fn a_transient_error_is_retried_until_the_write_goes_through() {
         let lease = LeaseClock::new(Duration::from_secs(30));
         let mut calls = 0;
-        let done = write(
-            "a test write",
-            "job",
-            &lease,
-            &|| false,
-            RETRY_BUDGET,
-            &CancellationToken::new(),
-            || {
-                calls += 1;
-                let result = if calls < 4 { Err(dropped()) } else { Ok(calls) };
-                std::future::ready(result)
-            },
-        )
+        let done = attempt(&lease, &|| false, RETRY_BUDGET, || {
+            calls += 1;
+            let result = if calls < 4 { Err(dropped()) } else { Ok(calls) };
+            std::future::ready(result)
+        })
         .await
         .expect("goes through");
         assert_eq!(done, 4);
@@ -256,18 +270,10 @@ mod tests {
     async fn a_permanent_error_is_not_retried() {
         let lease = LeaseClock::new(Duration::from_secs(30));
         let mut calls = 0;
-        let gave = write(
-            "a test write",
-            "job",
-            &lease,
-            &|| false,
-            RETRY_BUDGET,
-            &CancellationToken::new(),
-            || {
-                calls += 1;
-                std::future::ready(Err::<(), _>(StoreError::Corrupt("bad row".into())))
-            },
-        )
+        let gave = attempt(&lease, &|| false, RETRY_BUDGET, || {
+            calls += 1;
+            std::future::ready(Err::<(), _>(StoreError::Corrupt("bad row".into())))
+        })
         .await
         .unwrap_err();
         assert_eq!(calls, 1);
@@ -296,18 +302,10 @@ mod tests {
     async fn a_lease_found_taken_ends_the_retries() {
         let lease = LeaseClock::new(Duration::from_secs(30));
         let mut calls = 0;
-        let gave = write(
-            "a test write",
-            "job",
-            &lease,
-            &|| true,
-            RETRY_BUDGET,
-            &CancellationToken::new(),
-            || {
-                calls += 1;
-                std::future::ready(Err::<(), _>(dropped()))
-            },
-        )
+        let gave = attempt(&lease, &|| true, RETRY_BUDGET, || {
+            calls += 1;
+            std::future::ready(Err::<(), _>(dropped()))
+        })
         .await
         .unwrap_err();
         assert_eq!(calls, 1);

@@ -145,11 +145,6 @@ impl Store {
         })
     }
 
-    /// Whether any key that is not revoked exists.
-    pub async fn any_active_key(&self) -> Result<bool, StoreError> {
-        Ok(self.key_state().await? == KeyState::Active)
-    }
-
     /// Whether keys exist, and whether one of them is active (see
     /// [`KeyState`]): one statement, so the two answers are of one moment.
     pub async fn key_state(&self) -> Result<KeyState, StoreError> {
