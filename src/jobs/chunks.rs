@@ -5,9 +5,9 @@
 //! * The **coordinator** is the worker that claimed the job (`tuning.rs`,
 //!   `comparison.rs`). For each round it writes the chunks
 //!   ([`Store::publish_chunks`](crate::store::Store::publish_chunks), under
-//!   the job's lease), wakes the chunk workers ([`Hub::notify_queued`],
+//!   the job's lease), wakes the chunk workers ([`Hub::notify_queued`](super::Hub::notify_queued),
 //!   a `NOTIFY` on PostgreSQL), waits for every chunk to be done
-//!   ([`wait_round`]: woken by the hub when a chunk is stored, polling
+//!   (`rounds.rs`: woken by the hub when a chunk is stored, polling
 //!   every [`POLL`](super::POLL) as a fallback), and reduces. It evaluates
 //!   nothing itself: its process's chunk workers do, like everyone else's.
 //! * A **chunk worker** ([`chunk_loop`], `Limits::chunk_workers` of them per
@@ -34,13 +34,13 @@ use std::time::Duration;
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
-use super::keeper::StopFlags;
-use super::retry::{self, GaveUp, LeaseClock};
-use super::{Hub, IDLE_POLL, Worker};
+use super::keeper::next_cancel;
+use super::retry::{self, LeaseClock};
+use super::{IDLE_POLL, Worker};
 use crate::compare::compare_planned;
 use crate::ga::evaluate;
 use crate::scenario::ScenarioSpec;
-use crate::store::{ChunkKey, ChunkState, ClaimedChunk, ClaimedJob, JobKind, LeaseToken};
+use crate::store::{ChunkKey, ClaimedChunk, JobKind, LeaseToken};
 use crate::tuning::{NavigationFitness, Tuning};
 
 /// What a chunk worker keeps between chunks of one job: the built fitness
@@ -333,10 +333,11 @@ async fn keep_chunk(
             },
         }
         let sent = tokio::time::Instant::now();
-        match worker
-            .store
-            .heartbeat_chunk(&key, &token, worker.lease)
+        // At most a lease, as a job's heartbeat (`keeper::heartbeat`).
+        let beat = worker.store.heartbeat_chunk(&key, &token, worker.lease);
+        match tokio::time::timeout(worker.lease, beat)
             .await
+            .unwrap_or_else(|_| Err(retry::timed_out()))
         {
             Ok(true) => lease.renewed(sent),
             Ok(false) => {
@@ -348,50 +349,5 @@ async fn keep_chunk(
                 tracing::warn!(job_id = %key.job_id, error = %e, "chunk heartbeat failed")
             }
         }
-    }
-}
-
-async fn next_cancel(
-    cancels: &mut Option<broadcast::Receiver<Arc<str>>>,
-) -> Result<Arc<str>, broadcast::error::RecvError> {
-    match cancels {
-        Some(rx) => rx.recv().await,
-        None => std::future::pending().await,
-    }
-}
-
-/// What [`wait_round`] saw.
-pub(super) enum Round {
-    /// Every chunk's result, in index order.
-    Done(Vec<ChunkState>),
-    /// The job must stop (cancel, shutdown, lost lease: see the flags).
-    Stopped,
-}
-
-/// Waits until all `count` chunks of `round` of job `id` are done, woken
-/// by the hub when a chunk is stored anywhere (polling as a fallback);
-/// returns early when `flags` say stop.
-pub(super) async fn wait_round(
-    worker: &Worker,
-    job: &ClaimedJob,
-    round: u64,
-    count: usize,
-    flags: &StopFlags,
-) -> Result<Round, GaveUp> {
-    let mut changed = worker.hub.subscribe();
-    let id = &job.record.id;
-    loop {
-        if flags.should_stop() {
-            return Ok(Round::Stopped);
-        }
-        let chunks = worker
-            .write("reading work chunks", job, flags, || {
-                worker.store.round_chunks(id, round)
-            })
-            .await?;
-        if chunks.len() == count && chunks.iter().all(|c| c.result.is_some()) {
-            return Ok(Round::Done(chunks));
-        }
-        Hub::wait_changed(&mut changed).await;
     }
 }

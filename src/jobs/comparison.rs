@@ -17,8 +17,8 @@
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use super::chunks::{Round, wait_round};
 use super::keeper::StopReason;
+use super::rounds::{Round, wait_round};
 use super::{Worker, finish_stopped};
 use crate::nav::{ControllerConfig, ControllerSpec};
 use crate::scenario::{Scenario, ScenarioSpec};

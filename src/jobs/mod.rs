@@ -12,8 +12,9 @@
 //! * **Comparisons** fan out the same way, one chunk per (controller,
 //!   scenario) cell.
 //! * A **reaper** requeues jobs whose lease expired (a killed server's) and
-//!   puts chunks whose lease expired back to pending, at startup and every
-//!   half lease.
+//!   puts chunks whose lease expired back to pending, every half lease once
+//!   the database has answered promptly for a whole lease (also after this
+//!   process starts: it may be starting right after an outage).
 //! * The [`Hub`] wakes streams and idle workers; the store stays the source
 //!   of truth.
 //!
@@ -27,6 +28,7 @@ mod episode;
 mod hub;
 mod keeper;
 pub mod retry;
+mod rounds;
 mod tuning;
 
 pub use comparison::{
@@ -169,8 +171,12 @@ async fn finish_stopped(worker: &Worker, job: &ClaimedJob, flags: &StopFlags) {
                 .map_err(GaveUp::Shutdown)
         }
     };
-    if let Err(e) = stored {
-        tracing::error!(job_id = %id, error = ?e, "ending a stopped job failed");
+    match stored {
+        Ok(true) => {}
+        // Taken while this worker could not renew it (cut off, or the
+        // database away): its new owner has it.
+        Ok(false) => tracing::warn!(job_id = %id, "lease lost before the job was handed back"),
+        Err(e) => tracing::error!(job_id = %id, error = ?e, "ending a stopped job failed"),
     }
     worker.hub.notify_changed();
 }
@@ -182,20 +188,15 @@ pub struct Workers {
 }
 
 impl Workers {
-    /// Runs the reaper once (so a killed server's jobs are requeued before
-    /// anyone claims) and starts the loops.
+    /// Starts the loops: the claimers and the reaper. The reaper's first
+    /// turn comes a lease after the start (`reap_once`): a restarted
+    /// server's jobs, whose leases it can no longer renew, run out by then.
     pub async fn start(
         store: Store,
         hub: Hub,
         limits: &Limits,
         shutdown: CancellationToken,
     ) -> anyhow::Result<Workers> {
-        match store.reap_expired().await {
-            Ok(0) => {}
-            Ok(n) => tracing::info!(jobs = n, "requeued jobs whose lease expired"),
-            Err(e) => tracing::warn!(error = %e, "initial reap failed"),
-        }
-        reap_chunks(&store).await;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(limits.tuning_threads.max(1))
             .thread_name(|i| format!("culdesac-ga-{i}"))
@@ -297,8 +298,8 @@ async fn claim_loop(worker: Worker, kind: JobKind) {
 
 async fn reap_loop(worker: Worker) {
     let period = (worker.lease / 2).max(Duration::from_millis(100));
-    // The start-up reap has just run; the next one waits a lease, as after
-    // an outage (this process may be starting right after one).
+    // No reap at start: this process may be starting right after an outage,
+    // while live workers elsewhere have not renewed yet (see reap_once).
     let mut healthy_since = tokio::time::Instant::now();
     loop {
         tokio::select! {
@@ -321,11 +322,14 @@ async fn reap_loop(worker: Worker) {
 /// server answers late, not with an error — and when the reap itself fails
 /// with a transient error (a full disk answers pings). The fencing does not
 /// depend on this: a worker whose lease was taken writes nothing (every
-/// write names its token). A process that starts right after an outage
-/// runs its start-up reap at once (`Workers::start`, so a killed server's
-/// own jobs are requeued before it claims): that one may take a live
-/// worker's lease that has not been renewed yet, which costs the job an
-/// attempt, never a result.
+/// write names its token). A process counts from its own start as from
+/// the end of an outage: it may be starting right after one (its host came
+/// back with the database, or it was restarted because of it), and a reap
+/// at once would take the leases live workers have not renewed yet (most
+/// likely how the chaos run's tuning job once lost its last attempt: a
+/// worker restarted two seconds after a PostgreSQL restart). A restarted
+/// server's own jobs are requeued a lease later instead, when their leases
+/// have run out anyway.
 async fn reap_once(worker: &Worker, period: Duration, healthy_since: &mut tokio::time::Instant) {
     let asked = tokio::time::Instant::now();
     let pinged = worker.store.ping().await;

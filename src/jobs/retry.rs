@@ -189,8 +189,9 @@ where
     }
 }
 
-/// A try that outlived [`TRY_TIMEOUT`], as the error of a lost connection.
-fn timed_out() -> StoreError {
+/// A try that outlived its bound ([`TRY_TIMEOUT`], a heartbeat's lease), as
+/// the error of a lost connection.
+pub(super) fn timed_out() -> StoreError {
     StoreError::connection_lost(
         std::io::ErrorKind::TimedOut,
         "no answer from the database within the try timeout",

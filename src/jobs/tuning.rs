@@ -26,8 +26,8 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use super::chunks::{Round, wait_round};
 use super::keeper::StopReason;
+use super::rounds::{Round, wait_round};
 use super::{Worker, finish_stopped};
 use crate::ga::GenerationStats;
 use crate::nav::ControllerConfig;

@@ -5,7 +5,7 @@
 //! write the worker makes afterwards names the token and succeeds only while
 //! the row is `running` with that token, so at most one worker's writes land
 //! for a given attempt. The worker heartbeats to push the expiry forward;
-//! [`Store::reap_expired`] (run at startup and periodically) takes leases that
+//! [`Store::reap_expired`] (run periodically) takes leases that
 //! ran out away from workers presumed dead. Nobody gets exactly-once: a job may
 //! run again after a crash, so jobs must be idempotent (a seeded GA resumed
 //! from its checkpoint, a deterministic episode re-run from the start).
@@ -14,9 +14,9 @@ use std::time::Duration;
 
 use serde_json::Value;
 
+use super::stats::begin_write;
 use super::controllers::{self, ControllerRecord, NewController};
 use super::jobs::{self, JobKind, JobRecord};
-use super::stats::begin_write;
 use super::{DbPool, Store, StoreError, clock};
 
 /// Proof of holding a job's lease, returned by [`Store::claim`].
@@ -435,8 +435,8 @@ impl Store {
     /// * failed with a reason, if it has used all of its `max_attempts`;
     /// * queued again otherwise, to resume from its checkpoint.
     ///
-    /// Run it at startup (before workers claim) and periodically, e.g. every
-    /// half lease. Reapers of several processes may run at once: each
+    /// Run it periodically, e.g. every half lease, but not while the
+    /// database has just been away (`jobs::reap_once` says why). Reapers of several processes may run at once: each
     /// statement re-checks `status = 'running'` on the row it changes, so a
     /// job is reaped once.
     pub async fn reap_expired(&self) -> Result<usize, StoreError> {

@@ -282,3 +282,85 @@ async fn sigterm_stops_the_server_gracefully_and_leaves_the_running_job_resumabl
     let (_, reference_controller, _) = uninterrupted(&request).await;
     assert_eq!(controller["params"], reference_controller["params"]);
 }
+
+/// A process that starts takes no lease for its first lease: it may be
+/// starting right after a database outage, while a live worker elsewhere has
+/// not renewed yet. An immediate start-up reap once took the chaos run's
+/// tuning job's last attempt that way. Once a lease has passed, the new
+/// process does reap a lease that nobody renews.
+#[tokio::test]
+async fn a_process_that_starts_reaps_no_lease_until_a_lease_has_passed() {
+    use culdesac::app::WorkerProcess;
+    use culdesac::config::Limits;
+    use culdesac::store::{Database, EnqueueOptions, JobKind, JobStatus, LeaseStatus, Store};
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("culdesac.db");
+    let store = Store::open(&path).await.unwrap();
+    let id = store
+        .enqueue(
+            JobKind::Episode,
+            &json!({ "n": 1 }),
+            &EnqueueOptions::default(),
+        )
+        .await
+        .unwrap()
+        .job
+        .id;
+    // A live worker elsewhere, whose lease has run out by the stored clock
+    // (as every lease does across an outage longer than the lease).
+    let short = std::time::Duration::from_millis(100);
+    let live = store
+        .claim(&[JobKind::Episode], "elsewhere-0", short)
+        .await
+        .unwrap()
+        .expect("the job is claimed");
+    tokio::time::sleep(short * 3).await;
+
+    let lease = std::time::Duration::from_millis(1500);
+    let limits = Limits {
+        episode_workers: 0,
+        tuning_workers: 0,
+        comparison_workers: 0,
+        chunk_workers: 0,
+        lease,
+        ..Limits::default()
+    };
+    let process = WorkerProcess::start(&Database::Sqlite(path.clone()), &limits, None)
+        .await
+        .unwrap();
+    tokio::time::sleep(lease / 3).await;
+    // The live worker's heartbeat, landing a third of a lease after the new
+    // process started, finds its lease still its own ...
+    assert!(matches!(
+        store
+            .heartbeat(&id, &live.lease_token, short, None)
+            .await
+            .unwrap(),
+        LeaseStatus::Held { .. }
+    ));
+    // ... and a lease that nobody renews is taken once the new process has
+    // been up (and the database prompt) for a lease.
+    let mut status = JobStatus::Running;
+    for _ in 0..100 {
+        status = store.get_job(&id).await.unwrap().unwrap().status;
+        if status == JobStatus::Queued {
+            break;
+        }
+        tokio::time::sleep(short).await;
+    }
+    assert_eq!(
+        status,
+        JobStatus::Queued,
+        "the new process never reaped the dead lease"
+    );
+    assert!(matches!(
+        store
+            .heartbeat(&id, &live.lease_token, short, None)
+            .await
+            .unwrap(),
+        LeaseStatus::Lost
+    ));
+    process.shutdown_token().cancel();
+    process.wait().await.unwrap();
+}

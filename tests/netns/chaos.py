@@ -18,6 +18,9 @@ every fault meets running episodes) are worked on, in this order:
 Then it checks that every accepted job completed exactly once:
 
 - all 202 jobs `completed`, none `failed`, none left (`culdesac_jobs`);
+- each job ran once more for each worker fault that took it (the jobs the
+  victim held by the database, read just after the fault), and no more: the
+  database's restarts and the API's cost no job an attempt;
 - no result written twice: one trajectory per episode, its chunks gapless
   (one row per sequence number, as many as its samples need), one tuned
   controller for the tuning job, one generation event per generation;
@@ -94,16 +97,29 @@ class Patient(Api):
                 time.sleep(0.5)
 
 
-def held_by(database, proc):
-    """What `proc` (a worker) holds now, by the database: its running jobs and work chunks
-    (their `lease_owner` starts with the process id its log names)."""
+def owner_of(proc):
+    """The process id `proc` (a worker) logged: its workers' `lease_owner`s start with it."""
     found = re.search(r"workers started process=\"?(\w+)", proc.log_text())
     assert found, f"{proc.name} logged no 'workers started' line"
-    owner = found.group(1)
+    return found.group(1)
+
+
+def held_by(database, proc):
+    """What `proc` (a worker) holds now, by the database: its running jobs and work chunks."""
+    owner = owner_of(proc)
     jobs = psql(database, f"SELECT count(*) FROM jobs WHERE status = 'running' AND lease_owner LIKE '{owner}-%'")
     chunks = psql(database, "SELECT count(*) FROM work_chunks WHERE status = 'running' "
                   f"AND lease_owner LIKE '{owner}-%'")
     return int(jobs), int(chunks)
+
+
+def jobs_held(database, proc):
+    """The ids of the jobs `proc` holds by the database. Read just after `proc` was killed or cut
+    off, these are the jobs that lose an attempt to it: nobody else can hold them until their
+    lease runs out, and `proc` can renew none."""
+    owner = owner_of(proc)
+    rows = psql(database, f"SELECT id FROM jobs WHERE status = 'running' AND lease_owner LIKE '{owner}-%'")
+    return [line for line in rows.splitlines() if line]
 
 
 def holding(database, proc):
@@ -212,6 +228,9 @@ def chaos(args):
         procs["w1"].kill9()
         log(f"fault 2: w1 SIGKILLed while it held {victim}")
         time.sleep(1)
+        # Its leases stay recorded until they run out (a lease from now at
+        # the latest); a commit it sent before it died has landed by now.
+        killed_held = jobs_held(args.database, procs["w1"])
         start_worker("w1")
         log("  w1 started again")
 
@@ -222,7 +241,9 @@ def chaos(args):
         subprocess.run(args.link_down, shell=True, check=True)
         log(f"fault 3: w2's link cut for {cut:.1f} s (the lease is {LEASE_MS / 1000:.0f} s) "
             f"while it held {cut_off}")
-        time.sleep(cut)
+        time.sleep(0.3)
+        cut_held = jobs_held(args.database, procs["w2"])
+        time.sleep(cut - 0.3)
         subprocess.run(args.link_up, shell=True, check=True)
         log("  w2's link restored")
 
@@ -279,6 +300,13 @@ def chaos(args):
         assert events == want, f"the tuning job has generation events {events!r}, expected {want!r}"
 
         attempts = {j["id"]: j["attempts"] for j in jobs}
+        lost = killed_held + cut_held
+        # Only the two worker faults cost attempts: each job ran once, plus
+        # once for each fault that took it from its worker. The PostgreSQL
+        # restarts and the API's restart cost none.
+        unexplained = {i: (a, 1 + lost.count(i)) for i, a in attempts.items() if a != 1 + lost.count(i)}
+        assert not unexplained, (f"{len(unexplained)} jobs ran a number of times the worker faults do not "
+                                 f"explain (attempts, expected): {dict(list(unexplained.items())[:5])}")
         rerun = sum(1 for a in attempts.values() if a > 1)
         reasons = {}
         metrics_of = [Api(f"http://{procs[n].addr}").metrics() for n in ("w1", "w2")] + [counts]
@@ -294,8 +322,6 @@ def chaos(args):
             f"attempts: tuning {attempts[tuning['id']]}, comparison {attempts[comparison['id']]}); "
             f"{reclaimed:.0f} work chunks reclaimed; retries counted by the live processes: "
             f"{dict(sorted(reasons.items()))} (not counting the processes SIGKILLed)")
-        # What w2 held when it was cut off was taken over; its late writes
-        # matched nothing (the lease token in every write), and it said so.
         results = ([episode_result(api, j) for j in jobs[:len(episodes)]],
                    tuning_result(api, finished[f"/v1/tuning-jobs/{tuning['id']}"]),
                    comparison_result(finished[f"/v1/comparisons/{comparison['id']}"]))
@@ -303,17 +329,26 @@ def chaos(args):
             assert procs[name].stop() == 0, f"{name} did not drain cleanly:\n{tail(procs[name].log)}"
         # What w2 held when it was cut off was taken over (the SQL and the
         # comparison with SQLite say nothing was written twice or wrong); w2
-        # says how each of its writes ended: refused for its replaced lease
-        # token ("lease lost"), given up after the retry budget, or dropped
-        # at its shutdown (a write stuck on the cut link can outlive the
-        # run's checks: TCP retransmits back off).
+        # says, for each job it lost, how that job ended there: a write or
+        # heartbeat refused for its replaced lease token ("lease lost"), a
+        # write given up after the retry budget, or one dropped at its
+        # shutdown (a write stuck on the cut link can outlive the run's
+        # checks: TCP retransmits back off). A job it never started was
+        # claimed in a commit whose answer the cut lost: then a claim failed.
         log_text = procs["w2"].log_text().splitlines()
-        by_token = [line for line in log_text if "lease lost" in line]
-        dropped = [line for line in log_text
-                   if "stayed away past the retry budget" in line or "stopped without writing" in line]
-        assert by_token or dropped, "w2 was cut off holding work, yet logged no write it did not make"
-        log(f"  w2 after its cut: {len(by_token)} writes refused by their stale lease token, "
-            f"{len(dropped)} dropped unwritten; it wrote none of the work it lost")
+        ended = ("lease lost", "stayed away past the retry budget", "stopped without writing")
+        silent, unstarted = [], []
+        for job_id in cut_held:
+            lines = [line for line in log_text if job_id in line]
+            if not lines:
+                unstarted.append(job_id)
+            elif not any(e in line for line in lines for e in ended):
+                silent.append(job_id)
+        assert not silent, f"w2 lost jobs {silent} to its cut, yet logged nothing of how they ended there"
+        assert not unstarted or any("claim failed" in line for line in log_text), \
+            f"w2 held jobs {unstarted} by the database but never started them, and no claim failed"
+        log(f"  w2 after its cut: it held {len(cut_held)} jobs by the database ({len(unstarted)} of them "
+            f"claimed in a commit whose answer the cut lost); each ended there without a write")
         return results
     except Exception:
         for name, p in procs.items():

@@ -20,6 +20,8 @@
 # removed on exit, failed or not; KEEP=1 keeps the logs directory.
 # VICTIM=helper kills the worker that does not coordinate the tuning job
 # (default VICTIM=coordinator: the one that does; both hold a chunk).
+# DRIVER=0 skips the multi-host test and runs only the chaos run; CHAOS=0
+# the reverse.
 #
 # Needs root, iproute2 and PostgreSQL's server binaries
 # (/usr/lib/postgresql/*/bin). Without them it prints a loud SKIPPED line and
@@ -112,14 +114,16 @@ DATABASE="postgres://root@${IP[db]}:5432/culdesac"
 ip netns exec "cds$T-api" psql -q -h "${IP[db]}" -U root -d postgres -c "CREATE DATABASE culdesac"
 
 # In the background, so a TERM or Ctrl-C reaches the trap at once.
-python3 tests/netns/driver.py --bin "$BIN" --work "$work" --database "$DATABASE" \
-    --api "cds$T-api=${IP[api]}" --worker "w1=cds$T-w1=${IP[w1]}" --worker "w2=cds$T-w2=${IP[w2]}" \
-    --victim "${VICTIM:-coordinator}" &
-driver=$!
 status=0
-wait "$driver" || status=$?
-driver=
-[ "$status" = 0 ] || exit "$status"
+if [ "${DRIVER:-1}" != 0 ]; then
+    python3 tests/netns/driver.py --bin "$BIN" --work "$work" --database "$DATABASE" \
+        --api "cds$T-api=${IP[api]}" --worker "w1=cds$T-w1=${IP[w1]}" --worker "w2=cds$T-w2=${IP[w2]}" \
+        --victim "${VICTIM:-coordinator}" &
+    driver=$!
+    wait "$driver" || status=$?
+    driver=
+    [ "$status" = 0 ] || exit "$status"
+fi
 
 # The chaos run (issue 28), on the same hosts with a database of its own:
 # PostgreSQL restarted twice (a fast stop, 2.5 s down, as long as a loaded
