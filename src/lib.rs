@@ -40,7 +40,8 @@ pub mod sessions;
 pub mod shortest;
 pub mod sim;
 pub mod store;
-pub mod tuned;
+/// The shipped tuned controllers (their home is [`nav::tuned`]).
+pub use nav::tuned;
 pub mod tuning;
 pub mod validation;
 pub mod world;

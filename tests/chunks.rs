@@ -265,7 +265,13 @@ async fn a_chunk_that_keeps_losing_its_workers_fails_its_job(place: Place) {
     }
     let job = store.get_job(&id).await.unwrap().unwrap();
     assert_eq!(job.status, JobStatus::Failed);
-    assert!(job.error.unwrap_or_default().contains("work chunk"));
+    let error = job.error.unwrap_or_default();
+    assert!(
+        error.contains(&format!(
+            "a work chunk was lost or failed on {MAX_CHUNK_ATTEMPTS} claims"
+        )),
+        "{error}"
+    );
     assert!(
         store.round_chunks(&id, 0).await.unwrap().is_empty(),
         "dropped"

@@ -11,6 +11,7 @@ pub mod baselines;
 mod genetic_fuzzy;
 pub mod memory;
 mod pure_fuzzy;
+pub mod tuned;
 pub mod wall_follow;
 
 pub use baselines::{Leave, WallFollowParams, WallFollower, XuTso, XuTsoParams};
@@ -116,9 +117,9 @@ pub enum ControllerKind {
     Bug1,
     /// Xu & Tso's local target switching — a reconstruction.
     XuTso,
-    /// The navigator with the GA-tuned parameters shipped for the 5-ray cone (`crate::tuned`).
+    /// The navigator with the GA-tuned parameters shipped for the 5-ray cone ([`tuned`]).
     GeneticFuzzyTuned,
-    /// The navigator with the GA-tuned parameters shipped for the single-ray sonar (`crate::tuned`).
+    /// The navigator with the GA-tuned parameters shipped for the single-ray sonar ([`tuned`]).
     #[serde(rename = "genetic_fuzzy_tuned_ray1")]
     GeneticFuzzyTunedRay1,
     /// A controller outside the service, driving the robot over
@@ -144,8 +145,8 @@ impl ControllerKind {
             ControllerKind::Bug2 => "bug2",
             ControllerKind::Bug1 => "bug1",
             ControllerKind::XuTso => "xu_tso",
-            ControllerKind::GeneticFuzzyTuned => crate::tuned::CONE,
-            ControllerKind::GeneticFuzzyTunedRay1 => crate::tuned::RAY1,
+            ControllerKind::GeneticFuzzyTuned => tuned::CONE,
+            ControllerKind::GeneticFuzzyTunedRay1 => tuned::RAY1,
             ControllerKind::External => "external",
         }
     }
@@ -167,10 +168,10 @@ impl ControllerKind {
     ];
 
     /// The shipped tuned controller behind a tuned kind (`None` for the others).
-    pub fn tuned(&self) -> Option<&'static crate::tuned::Tuned> {
+    pub fn tuned(&self) -> Option<&'static tuned::Tuned> {
         match self {
             ControllerKind::GeneticFuzzyTuned | ControllerKind::GeneticFuzzyTunedRay1 => {
-                crate::tuned::get(self.as_str())
+                tuned::get(self.as_str())
             }
             _ => None,
         }
@@ -243,7 +244,7 @@ impl ControllerSpec {
             .unwrap_or_else(|| serde_json::Value::Object(Default::default()));
         if let (Some(tuned), serde_json::Value::Object(_)) = (self.kind.tuned(), &params) {
             let base = serde_json::to_value(tuned.params).expect("parameters serialise");
-            params = crate::tuned::merge(base, params);
+            params = tuned::merge(base, params);
         }
         fn parse<T: serde::de::DeserializeOwned>(
             v: serde_json::Value,

@@ -32,9 +32,9 @@
 
 use serde_json::Value;
 
+use super::begin_write;
 use super::jobs::{self, JobKind, JobRecord};
 use super::lease::LeaseToken;
-use super::stats::begin_write;
 use super::{DbPool, Owner, Sees, Store, StoreError, clock};
 
 /// One set of quotas; `None` is unlimited.

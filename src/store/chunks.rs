@@ -40,9 +40,9 @@ use std::time::Duration;
 
 use serde_json::Value;
 
+use super::begin_write;
 use super::jobs::JobKind;
 use super::lease::LeaseToken;
-use super::stats::begin_write;
 use super::{DbPool, RowExt, Store, StoreError, clock};
 
 /// Claims of one chunk whose lease ran out before its job is failed (the
@@ -124,23 +124,18 @@ macro_rules! claim_chunk_sql {
     };
 }
 
-/// The failure of jobs whose chunk ran out of attempts.
-macro_rules! fail_chunk_jobs_sql {
-    ($attempts:literal) => {
-        concat!(
-            "UPDATE jobs SET status = 'failed', lease_token = NULL, lease_expires_at = NULL,
-                 error = 'a work chunk was lost or failed on ",
-            $attempts,
-            " claims (its workers died or could not evaluate it); giving up',
-                 finished_at = $1, updated_at = $1
-             WHERE status IN ('queued', 'running') AND id IN (
-                 SELECT job_id FROM work_chunks
-                 WHERE attempts >= ",
-            $attempts,
-            " AND (status = 'pending' OR (status = 'running' AND lease_expires_at < $1)))"
-        )
-    };
-}
+/// Fails the jobs whose chunk ran out of attempts: `$2` is
+/// [`MAX_CHUNK_ATTEMPTS`] (compared), `$3` the same number as text (for the
+/// error; PostgreSQL deduces one type per parameter).
+const FAIL_CHUNK_JOBS: &str =
+    "UPDATE jobs SET status = 'failed', lease_token = NULL, lease_expires_at = NULL,
+         error = 'a work chunk was lost or failed on ' || $3
+                 || ' claims (its workers died or could not evaluate it); giving up',
+         finished_at = $1, updated_at = $1
+     WHERE status IN ('queued', 'running') AND id IN (
+         SELECT job_id FROM work_chunks
+         WHERE attempts >= $2
+           AND (status = 'pending' OR (status = 'running' AND lease_expires_at < $1)))";
 
 fn to_u64(value: i64, column: &str) -> Result<u64, StoreError> {
     u64::try_from(value).map_err(|_| StoreError::Corrupt(format!("{column}: {value}")))
@@ -474,8 +469,10 @@ impl Store {
                 return Ok(reap);
             }
             let mut tx = begin_write(pool, "reap_expired_chunks").await?;
-            reap.failed_jobs = sqlx::query(fail_chunk_jobs_sql!("3"))
+            reap.failed_jobs = sqlx::query(FAIL_CHUNK_JOBS)
                 .bind(&now)
+                .bind(i64::from(MAX_CHUNK_ATTEMPTS))
+                .bind(MAX_CHUNK_ATTEMPTS.to_string())
                 .execute(&mut *tx)
                 .await?
                 .rows_affected();
@@ -498,15 +495,5 @@ impl Store {
             tx.commit().await?;
             Ok(reap)
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_attempt_limit_in_the_sql_is_the_constant() {
-        assert!(fail_chunk_jobs_sql!("3").contains(&format!("attempts >= {MAX_CHUNK_ATTEMPTS}")));
     }
 }

@@ -7,8 +7,8 @@
 
 use serde_json::Value;
 
+use super::begin_write;
 use super::page::Keyset;
-use super::stats::begin_write;
 use super::{DbPool, Owner, Page, PageRequest, RowExt, Sees, Store, StoreError, clock};
 
 /// A controller to store.

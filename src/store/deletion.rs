@@ -9,8 +9,8 @@
 //! the text cannot occur there by accident, and the check stays one query
 //! for every kind of job.
 
+use super::begin_write;
 use super::jobs::JobKind;
-use super::stats::begin_write;
 use super::{DbPool, Store, StoreError, clock};
 
 /// The answer of a deletion.

@@ -7,7 +7,7 @@
 
 use serde_json::Value;
 
-use super::stats::begin_write;
+use super::begin_write;
 use super::{DbPool, RowExt, Store, StoreError, clock};
 
 /// One stored event.

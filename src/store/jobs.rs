@@ -18,8 +18,8 @@ use std::fmt;
 
 use serde_json::Value;
 
+use super::begin_write;
 use super::page::Keyset;
-use super::stats::begin_write;
 use super::{DbPool, Owner, Page, PageRequest, RowExt, Sees, Store, StoreError, clock};
 
 /// What a job does. Stored as plain text so a new kind needs no migration.

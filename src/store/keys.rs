@@ -7,7 +7,7 @@
 //! The lookup is by the hash's unique index, so no comparison of secrets
 //! happens in application code.
 
-use super::stats::begin_write;
+use super::begin_write;
 use super::{RowExt, Store, StoreError, clock};
 
 /// What a key may do.

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-use super::stats::begin_write;
+use super::begin_write;
 use super::controllers::{self, ControllerRecord, NewController};
 use super::jobs::{self, JobKind, JobRecord};
 use super::{DbPool, Store, StoreError, clock};

@@ -359,6 +359,21 @@ pub(crate) trait DbPool {
     ) -> impl Future<Output = Result<sqlx::Transaction<'static, Self::Db>, sqlx::Error>> + Send;
 }
 
+/// Begins a read-then-write transaction (`BEGIN IMMEDIATE` on SQLite, `BEGIN`
+/// on PostgreSQL, see [`DbPool::begin_rw`]): how every write transaction
+/// starts. It records how long it waited for a connection and (on SQLite)
+/// the write lock as `culdesac_db_wait_seconds{what}` (`what` names the
+/// operation: `enqueue`, `claim`, …).
+async fn begin_write<P: DbPool>(
+    pool: &P,
+    what: &'static str,
+) -> Result<sqlx::Transaction<'static, P::Db>, sqlx::Error> {
+    let start = std::time::Instant::now();
+    let tx = pool.begin_rw().await;
+    crate::metrics::db_wait(what, start.elapsed());
+    tx
+}
+
 impl DbPool for SqlitePool {
     type Db = sqlx::Sqlite;
     fn backend(&self) -> Backend {

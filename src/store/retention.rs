@@ -22,7 +22,7 @@
 
 use std::time::Duration;
 
-use super::stats::begin_write;
+use super::begin_write;
 use super::{DbPool, RowExt, Store, StoreError, clock};
 
 /// Trajectory bytes one [`Store::delete_finished_before`] batch deletes at

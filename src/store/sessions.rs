@@ -11,8 +11,8 @@
 
 use serde_json::Value;
 
+use super::begin_write;
 use super::jobs::{self, JobKind, JobRecord};
-use super::stats::begin_write;
 use super::{DbPool, Owner, Store, StoreError, clock};
 
 /// A finished session, ready to store.

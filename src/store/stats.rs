@@ -1,19 +1,11 @@
-//! What the metrics read from the store, and the timed write transaction.
-//!
-//! * [`Store::job_counts`] counts jobs by kind and status at scrape time:
-//!   the database row is the truth, so the `culdesac_jobs` gauge is not kept
-//!   in memory where it could drift.
-//! * [`Store::begin_write`] is how every read-then-write transaction starts
-//!   (`BEGIN IMMEDIATE`, see the [module docs](super)); it records how long
-//!   getting a pooled connection and SQLite's write lock took, as
-//!   `culdesac_db_wait_seconds{what}`.
-
-use std::time::Instant;
-
-use sqlx::Transaction;
+//! What the metrics read from the store: [`Store::job_counts`] counts jobs
+//! by kind and status at scrape time. The database row is the truth, so the
+//! `culdesac_jobs` gauge is not kept in memory where it could drift. (The
+//! other store metric, `culdesac_db_wait_seconds`, is recorded by
+//! `begin_write` in the module root, where every write transaction starts.)
 
 use super::jobs::{JobKind, JobStatus};
-use super::{DbPool, Store, StoreError};
+use super::{Store, StoreError};
 
 impl Store {
     /// Jobs by kind and status: every kind × status pair, in
@@ -44,18 +36,4 @@ impl Store {
         }
         Ok(counts)
     }
-}
-
-/// Begins a read-then-write transaction (`BEGIN IMMEDIATE` on SQLite, `BEGIN`
-/// on PostgreSQL, see [`DbPool::begin_rw`]), recording how long it waited for
-/// a connection and (on SQLite) the write lock under `what` (the operation:
-/// `enqueue`, `claim`, …).
-pub(super) async fn begin_write<P: DbPool>(
-    pool: &P,
-    what: &'static str,
-) -> Result<Transaction<'static, P::Db>, sqlx::Error> {
-    let start = Instant::now();
-    let tx = pool.begin_rw().await;
-    crate::metrics::db_wait(what, start.elapsed());
-    tx
 }

@@ -19,8 +19,8 @@
 //! carry the next number, so a reader that asks for everything from the last
 //! number it saw plus one never misses a chunk that landed late.
 
+use super::begin_write;
 use super::lease::LeaseToken;
-use super::stats::begin_write;
 use super::{DbPool, RowExt, Store, StoreError, clock};
 
 /// The most chunks one [`Store::trajectory_chunks`] call returns.

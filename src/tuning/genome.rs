@@ -250,6 +250,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn every_shipped_tuned_controller_lies_in_the_extended_genes_bounds() {
+        for t in crate::nav::tuned::all() {
+            let g = to_genome_of(&t.params, GeneSet::Extended)
+                .unwrap_or_else(|e| panic!("{}: {e}", t.id));
+            assert_eq!(g.len(), EXTENDED_GENES.len(), "{}", t.id);
+        }
+    }
+
+    #[test]
     fn the_defaults_round_trip_through_a_genome() {
         let p = NavigatorParams::default();
         let g = to_genome(&p).unwrap();

@@ -13,12 +13,12 @@
 //! tell whether a start or goal lies *inside* an obstacle.
 
 mod grid;
+pub mod limits;
 mod spec;
 mod validate;
 
 pub use grid::merge_occupied_runs;
 pub use spec::{GridSpec, ObstacleSpec, WorldSpec};
-pub use validate::limits;
 
 use crate::geometry::{Point, point_segment_distance, ray_circle, ray_segment};
 use parry2d_f64::bounding_volume::{Aabb, BoundingVolume};

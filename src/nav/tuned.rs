@@ -15,7 +15,7 @@
 //! these, and a request's `params` override them field by field, as they
 //! override a plain kind's defaults.
 
-use crate::nav::NavigatorParams;
+use super::NavigatorParams;
 use serde_json::Value;
 use std::sync::LazyLock;
 
@@ -36,10 +36,13 @@ pub const CONE: &str = "genetic_fuzzy_tuned";
 pub const RAY1: &str = "genetic_fuzzy_tuned_ray1";
 
 const FILES: [(&str, &str); 2] = [
-    (CONE, include_str!("../data/tuned/genetic_fuzzy_tuned.json")),
+    (
+        CONE,
+        include_str!("../../data/tuned/genetic_fuzzy_tuned.json"),
+    ),
     (
         RAY1,
-        include_str!("../data/tuned/genetic_fuzzy_tuned_ray1.json"),
+        include_str!("../../data/tuned/genetic_fuzzy_tuned_ray1.json"),
     ),
 ];
 
@@ -103,12 +106,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_shipped_controller_parses_and_lies_in_the_genes_bounds() {
+    fn every_shipped_controller_parses_and_names_its_provenance() {
+        // Their genes' bounds: `tuning`'s tests (tuning depends on nav).
         for t in all() {
-            let genes = crate::tuning::EXTENDED_GENES.len();
-            let g = crate::tuning::to_genome_of(&t.params, crate::tuning::GeneSet::Extended)
-                .unwrap_or_else(|e| panic!("{}: {e}", t.id));
-            assert_eq!(g.len(), genes);
             assert!(t.provenance["recipe"].is_string(), "{}", t.id);
             assert!(t.provenance["commit"].is_string(), "{}", t.id);
         }
