@@ -27,9 +27,12 @@ stage "python: generate the client"
   --output-path "$tmp/python/culdesac_client" >"$tmp/generate.log" 2>&1 ||
   { cat "$tmp/generate.log"; exit 1; }
 # It omits the two image/svg+xml responses (the plots, fetched through its
-# httpx client instead); any other warning is news: show the whole log.
+# httpx client instead); any other warning is a part of the spec the client
+# lost: show the whole log and fail.
 if grep '^WARNING' "$tmp/generate.log" | grep -vE '^WARNING parsing GET /v1/(episodes|comparisons)/\{id\}/plot\.svg within' >/dev/null; then
   cat "$tmp/generate.log"
+  echo "the python generator warned about more than the two plot responses (above)" >&2
+  failed+=("python generator warnings")
 fi
 
 stage "python: the walkthrough through the generated client"

@@ -12,6 +12,12 @@
 3. Nothing imports upward: no core module names an adapter (`crate::store`,
    `crate::jobs`, `crate::api`, …), and nothing below the HTTP layer names
    `crate::api` (configuration must not know the routes).
+4. No import circles: neither between the crate's top-level modules
+   (`crate::a` naming `crate::b` and back) nor between the files of one
+   folder (`super::x`, or a name its `mod.rs` re-exports from `x`). A parent
+   and its children are one module and may name each other, and a file's
+   `#[cfg(test)]` tests (at its end) may name what they need. The viewer's
+   modules (`ui/assets/*.js`, `import … from './x.js'`) neither.
 
 Each finding prints as `path:line: what`, and the script exits 1.
 """
@@ -103,13 +109,127 @@ def main():
                 if re.search(r"\bcrate::(api|app|cli)\b", line):
                     problems.append(f"{path}:{number}: imports upward, into the HTTP layer: {line.strip()}")
 
+    problems += circles()
+
     for p in problems:
         print(p)
     if problems:
         sys.exit(f"check_architecture: {len(problems)} problem(s)")
     files = sum(1 for root in CORE for _ in rust_files(root))
     print(f"check_architecture: the core ({files} files) is pure, only src/store/ writes SQL, "
-          "nothing imports upward")
+          "nothing imports upward, no import circles")
+
+
+def module_of(path):
+    """`src/a/b.rs` -> ["a", "b"]; `src/a/mod.rs` -> ["a"]; `src/lib.rs` -> []."""
+    parts = path[len("src/"):-len(".rs")].split("/")
+    if parts[-1] in ("mod", "lib", "main"):
+        parts = parts[:-1]
+    return parts
+
+
+def names_after(prefix, line):
+    """The first path segments named after `prefix::` in a line: `prefix::a`,
+    `prefix::{a, b::c}` (a and b)."""
+    found = []
+    for m in re.finditer(re.escape(prefix) + r"::(\{[^}]*\}|\w+)", line):
+        group = m.group(1)
+        if group.startswith("{"):
+            found += [item.strip().split("::")[0] for item in group[1:-1].split(",") if item.strip()]
+        else:
+            found.append(group)
+    return found
+
+
+def cycles(graph):
+    """The strongly connected components of more than one node (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def circles():
+    files = [p for p in rust_files("src")]
+    modules = {tuple(module_of(p)): p for p in files}
+    top = {m[0] for m in modules if m}
+    # What each folder's mod.rs re-exports: name -> the child it comes from.
+    reexports = {}
+    for path in files:
+        if not path.endswith("/mod.rs"):
+            continue
+        folder = tuple(module_of(path))
+        for _, line in code_lines(path):
+            m = re.match(r"\s*pub(?:\([^)]*\))? use (?:self::)?(\w+)::(\{[^}]*\}|\w+)", line)
+            if m and folder + (m.group(1),) in modules:
+                group = m.group(2)
+                items = group[1:-1].split(",") if group.startswith("{") else [group]
+                for item in items:
+                    name = item.strip().split(" as ")[-1].split("::")[-1].strip()
+                    if name:
+                        reexports[(folder, name)] = m.group(1)
+    top_graph, sibling_graph = {}, {}
+    for path in files:
+        module = tuple(module_of(path))
+        if not module:
+            continue
+        test_attribute = False
+        for _, line in code_lines(path):
+            if test_attribute and line.strip().startswith("mod "):
+                break
+            test_attribute = line.strip() == "#[cfg(test)]"
+            for name in names_after("crate", line):
+                if name in top and name != module[0]:
+                    top_graph.setdefault(module[0], set()).add(name)
+            if path.endswith("/mod.rs") or len(module) < 2:
+                continue
+            folder = module[:-1]
+            for name in names_after("super", line):
+                child = name if folder + (name,) in modules else reexports.get((folder, name))
+                if child and child != module[-1]:
+                    sibling_graph.setdefault(module, set()).add(folder + (child,))
+            for name in names_after("crate::" + "::".join(folder), line):
+                child = name if folder + (name,) in modules else reexports.get((folder, name))
+                if child and child != module[-1]:
+                    sibling_graph.setdefault(module, set()).add(folder + (child,))
+    js_graph = {}
+    assets = os.path.join(ROOT, "ui", "assets")
+    for name in sorted(os.listdir(assets)):
+        if name.endswith(".js"):
+            with open(os.path.join(assets, name), encoding="utf-8") as f:
+                js_graph[name] = set(re.findall(r"^import [^;]*? from '\./([\w-]+\.js)'", f.read(), re.M))
+    found = []
+    for component in cycles(js_graph):
+        found.append(f"ui/assets: {', '.join(component)} import each other in a circle")
+    for component in cycles(top_graph):
+        found.append(f"src: the top-level modules {', '.join(component)} import each other in a circle")
+    for component in cycles(sibling_graph):
+        names = ", ".join("/".join(m) + ".rs" for m in component)
+        found.append(f"src/{'/'.join(component[0][:-1])}: the files {names} import each other in a circle")
+    return found
 
 
 if __name__ == "__main__":

@@ -11,13 +11,14 @@ one bash shell (`set -euo pipefail`: a failing command fails the run) with
 that directory as the working directory, and then checks each block's output
 against what the README's comments say it prints (EXPECTED, below).
 
-Two things differ from a reader's terminal, both mechanical:
-- `localhost:8080` becomes the test server's `127.0.0.1:PORT` (port 8080
-  may be taken on a CI machine);
-- the checkout's `target/release` is put first on `PATH`, so `culdesac` is
-  the binary just built (the README says `cargo install --path .` does that
-  for a reader), and the scratch directory links the checkout's `examples/`
-  and `openapi/`, so relative paths read as in the checkout.
+The shell is a new reader's: the README has only just been cloned and
+built, so no `culdesac` is on `PATH` (every directory of PATH that holds one
+is left out) and the binary is where the quickstart's `cargo run --release`
+put it, `target/release/culdesac`. The scratch directory looks like the
+checkout: it links `examples/`, `openapi/` and `target/release/culdesac` (the
+binary under test), so relative paths read as they do there. One thing
+differs, mechanically: `localhost:8080` becomes the test server's
+`127.0.0.1:PORT` (port 8080 may be taken on a CI machine).
 
 A block preceded by `<!-- readme-test: skip: REASON -->` is not run (the
 reason is printed); every other block must have an entry in EXPECTED, and
@@ -61,7 +62,10 @@ EXPECTED = [
             r"event: sample\nid: 0\n",
             r'event: end\ndata: \{[^\n]*"outcome":"reached_goal"',
             rf'\{{"episode_id":"{UUID}","status":"completed","samples":\[\{{"t":0',
-            r'^\{"t":0\.1,"x":',
+            # ?every=500: sample 500 is the NDJSON's second line (its first
+            # follows the JSON body, which ends without a newline) and an event
+            r'^\{"t":50\.0,"x":',
+            r'event: sample\nid: 500\n',
         ],
         [],
         ["snail.svg"],
@@ -163,6 +167,8 @@ def main():
     scratch = tempfile.mkdtemp(prefix="readme-test-")
     for linked in ("examples", "openapi"):
         os.symlink(os.path.join(ROOT, linked), os.path.join(scratch, linked))
+    os.makedirs(os.path.join(scratch, "target", "release"))
+    os.symlink(binary, os.path.join(scratch, "target", "release", "culdesac"))
     log = open(os.path.join(scratch, "server.log"), "w")
     server = subprocess.Popen(
         [binary, "serve", "--listen", f"127.0.0.1:{port}", "--database", "./culdesac.db"],
@@ -183,7 +189,10 @@ def main():
         for n, b in enumerate(run):
             b = b.replace("localhost:8080", f"127.0.0.1:{port}")
             script += [f"echo '@@block {n}@@'", f"echo '@@block {n}@@' >&2", b]
-        env = dict(os.environ, PATH=os.path.dirname(binary) + os.pathsep + os.environ["PATH"])
+        # A new reader's PATH: nothing named culdesac on it.
+        path = [d for d in os.environ["PATH"].split(os.pathsep)
+                if d and not os.access(os.path.join(d, "culdesac"), os.X_OK)]
+        env = dict(os.environ, PATH=os.pathsep.join(path))
         started = time.monotonic()
         done = subprocess.run(
             ["bash", "-c", "\n".join(script)],

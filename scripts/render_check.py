@@ -11,8 +11,9 @@ controllers), then for each picture:
 - requires no 8-digit (#rrggbbaa) or 4-digit (#rgba) hex colour: cairo draws
   them opaque;
 - renders it to PNG with cairosvg (a render error fails the check);
-- requires a picture that is not blank and that shows the wall colour and the
-  path colour(s) the SVG uses;
+- requires a picture that is not blank and that shows the wall colour, a
+  real-target path (in every picture) and a virtual-target path where the
+  SVG draws one;
 - requires the collision mark and legend entry in the collision run and the
   grid, and a seed label in every grid panel.
 
@@ -66,9 +67,16 @@ def check(svg_path, expect_collision=False, panels=None):
         fail(f"{svg_path.name}: the picture is (nearly) blank: {len(pixels)} colours")
     if not near(pixels, WALL, tol=6):
         fail(f"{svg_path.name}: no wall pixels in the render")
+    # Every picture has a path toward the real target (each run starts
+    # with one); a virtual-target path only where the switch fired. A path
+    # is a <polyline> stroked in its colour: if none is found for the real
+    # target, the markup changed and this check must learn it, not skip.
     for name, colour in (("real", REAL), ("virtual", VIRTUAL)):
         hexed = "#%02x%02x%02x" % colour
-        if f'stroke="{hexed}" stroke-width="2" stroke-linejoin' in text and not near(pixels, colour):
+        drawn = re.search(rf'<polyline [^>]*stroke="{hexed}"', text)
+        if name == "real" and not drawn:
+            fail(f"{svg_path.name}: no real-target path (<polyline stroke=\"{hexed}\">) in the SVG")
+        if drawn and not near(pixels, colour):
             fail(f"{svg_path.name}: the {name}-target path is in the SVG but not in the render")
     if expect_collision:
         if text.count('class="collision"') < 2:

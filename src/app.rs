@@ -98,8 +98,9 @@ pub struct Service {
 }
 
 impl Service {
-    /// Opens (creating and migrating) the database, requeues jobs of a dead
-    /// predecessor, starts the workers and begins serving.
+    /// Opens (creating and migrating) the database, starts the workers (whose
+    /// reaper requeues a dead predecessor's jobs once their leases run out)
+    /// and begins serving.
     pub async fn start(config: ServiceConfig) -> anyhow::Result<Service> {
         config
             .http
@@ -116,25 +117,26 @@ impl Service {
         // keys are all revoked fails closed (`api::auth`), on any address.
         let keyed = keys != KeyState::Never;
         key_watch.saw(keys);
+        if !keyed && !config.listen.ip().is_loopback() && !config.limits.allow_anonymous {
+            anyhow::bail!(
+                "refusing to listen on {} without an API key: anyone who can reach it could \
+                 use and read everything. Create a key first (`culdesac keys create --database {} \
+                 --name NAME --scope admin`), or pass --allow-anonymous to run open",
+                config.listen,
+                config.database
+            );
+        }
+        let listener = TcpListener::bind(config.listen)
+            .await
+            .with_context(|| format!("cannot listen on {}", config.listen))?;
+        // Said once the address is ours: a server that cannot listen runs nothing.
         if !keyed && !config.listen.ip().is_loopback() {
-            if !config.limits.allow_anonymous {
-                anyhow::bail!(
-                    "refusing to listen on {} without an API key: anyone who can reach it could \
-                     use and read everything. Create a key first (`culdesac keys create --database {} \
-                     --name NAME --scope admin`), or pass --allow-anonymous to run open",
-                    config.listen,
-                    config.database
-                );
-            }
             tracing::warn!(listen = %config.listen, "running open on a non-loopback address (--allow-anonymous): no API key exists, every client is an administrator");
         } else if !keyed {
             tracing::info!(
                 "no API key exists: running open on loopback (create one with `culdesac keys create`)"
             );
         }
-        let listener = TcpListener::bind(config.listen)
-            .await
-            .with_context(|| format!("cannot listen on {}", config.listen))?;
         let addr = listener.local_addr()?;
         let metrics_listener = match config.metrics_listen {
             Some(listen) => Some(

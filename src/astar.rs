@@ -47,8 +47,15 @@ impl GridFrame {
             lo - Vector::new(margin, margin),
             hi + Vector::new(margin, margin),
         );
-        let area = (hi.x - lo.x) * (hi.y - lo.y);
-        let cell = finest.max((area / max_cells as f64).sqrt());
+        // √(W·H/max) fills the cap if the sides divide evenly; their
+        // ceilings can go over it (a thin strip by far), so the cell grows
+        // by 0.1 % until ceil(W/s)·ceil(H/s) fits: within 0.1 % of the
+        // finest cell that does.
+        let (w, h, max) = (hi.x - lo.x, hi.y - lo.y, max_cells as f64);
+        let mut cell = finest.max((w * h / max).sqrt());
+        while (w / cell).ceil() * (h / cell).ceil() > max {
+            cell *= 1.001;
+        }
         GridFrame {
             origin: lo,
             cell,
@@ -201,6 +208,29 @@ mod tests {
             cell: 1.0,
             width,
             height,
+        }
+    }
+
+    #[test]
+    fn a_frame_never_has_more_than_max_cells_and_is_not_coarser_than_it_must_be() {
+        for (w, h, max) in [
+            (5000.0, 3000.0, 4_000_000),
+            (100.0, 100.0, 4_000_000),
+            (7.3, 1234.5, 10_000),
+            (1.0, 1.0, 1),
+            (999.9, 0.1, 5_000),
+        ] {
+            let f = GridFrame::around(None, Point::new(0.0, 0.0), Point::new(w, h), 0.0, 1e-3, max);
+            assert!(
+                f.len() <= max,
+                "{w} × {h}: {} × {} > {max}",
+                f.width,
+                f.height
+            );
+            // And not coarser than it must be: 0.2 % finer goes over the cap.
+            let finer = f.cell / 1.002;
+            let n = (w / finer).ceil() * (h / finer).ceil();
+            assert!(n > max as f64, "{w} × {h}: {finer} still fits");
         }
     }
 

@@ -433,18 +433,51 @@ mod tests {
     }
 
     #[test]
-    fn rule_8_fires_alone_for_an_obstacle_right_front_and_the_target_ahead() {
-        // The paper's example: RF = 1, uf = 1 → steer left-front, low speed.
+    fn rule_8_alone_steers_left_front_at_low_speed() {
+        // Table 1, rule 8: uf & RF → LF, low. Without overlap weights S5
+        // (−30°, the core RF sonar) is seen in RF only, so rule 8 is the one
+        // rule that fires and Eq. 1 and 2 return its constants.
+        let p = FuzzyParams {
+            overlap_weight: 0.0,
+            ..FuzzyParams::default()
+        };
+        let mut flc = Flc::new(p);
+        let mut ranges = NONE;
+        ranges[5] = p.proximity_floor;
+        let g = flc.grades(&ranges);
+        assert_eq!(
+            [g.r, g.rf, g.f, g.lf, g.l, g.no],
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+        );
+        assert_eq!(flc.target_grades(0.0), [0.0, 1.0, 0.0]);
+        let out = flc.infer(0.0, &g);
+        assert_eq!(out.steer, deg(25.0), "c_lf");
+        assert_eq!(out.speed, 0.025, "v_l");
+        assert_eq!(
+            out.omega,
+            deg(25.0) / 0.75,
+            "Y / T_h, under the 60°/s limit"
+        );
+    }
+
+    #[test]
+    fn rules_8_and_9_mix_for_an_obstacle_right_front_seen_by_the_overlap() {
+        // The paper's example with its overlap weight 0.5: S5 grades RF 1
+        // and F 0.5, so rule 8 (LF, low) weighs 1 and rule 9 (its tie-break
+        // toward the freer side: left, 60°; low) weighs 0.5.
         let p = FuzzyParams::default();
         let mut flc = Flc::new(p);
         let mut ranges = NONE;
-        ranges[5] = p.proximity_floor; // S5 (−30°) is the core RF sonar
+        ranges[5] = p.proximity_floor;
         let g = flc.grades(&ranges);
-        assert_eq!(g.rf, 1.0);
-        assert_eq!(g.no, 0.0);
+        assert_eq!((g.rf, g.f, g.no), (1.0, 0.5, 0.0));
         let out = flc.infer(0.0, &g);
-        // F has 0.5 from S5's overlap: rules 8 (LF) and 9 (tie-break → left) mix.
-        assert!(out.steer > 0.0, "turns left, got {}", out.steer);
+        let mixed = (1.0 * deg(25.0) + 0.5 * deg(60.0)) / 1.5;
+        assert!(
+            (out.steer - mixed).abs() < 1e-12,
+            "{} vs {mixed}",
+            out.steer
+        );
         assert!((out.speed - p.speed_low).abs() < 1e-12);
     }
 

@@ -450,6 +450,39 @@ mod tests {
     }
 
     #[test]
+    fn the_defaults_are_the_p3dx_numbers_of_their_sources() {
+        // Written out from the sources in the module docs' table, not from
+        // the constants above.
+        let r = RobotSpec::default().build().unwrap();
+        assert_eq!((r.body_radius, r.wheel_track), (0.23, 0.33));
+        // MobileSim's P3-DX limits, the 0.1 s ARIA cycle.
+        let near = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert_eq!(r.max_speed, 1.0);
+        assert!(near(r.max_turn_rate, 100f64.to_radians()));
+        assert_eq!((r.max_acceleration, r.max_deceleration), (0.3, 0.6));
+        assert!(near(r.max_angular_acceleration, 100f64.to_radians()));
+        assert_eq!(r.control_period, 0.1);
+        // The sonar hardware's 0.1–5 m.
+        assert_eq!((r.min_range, r.max_range), (0.1, 5.0));
+        // ARIA params/p3dx.p: `SonarUnit i x_mm y_mm heading_deg`, S0 left.
+        let aria = [
+            (69, 136, 90),
+            (114, 119, 50),
+            (148, 78, 30),
+            (166, 27, 10),
+            (166, -27, -10),
+            (148, -78, -30),
+            (114, -119, -50),
+            (69, -136, -90),
+        ];
+        for (i, (mount, (x, y, heading))) in r.sonars.iter().zip(aria).enumerate() {
+            assert!(near(mount.x, f64::from(x) / 1000.0), "S{i} x");
+            assert!(near(mount.y, f64::from(y) / 1000.0), "S{i} y");
+            assert!(near(mount.heading, f64::from(heading).to_radians()), "S{i}");
+        }
+    }
+
+    #[test]
     fn a_ring_of_the_wrong_size_is_rejected() {
         let spec = RobotSpec {
             sonars: Some(P3DX_SONARS[..6].to_vec()),

@@ -497,3 +497,123 @@ fn tune_starts_from_a_base_keeps_its_untuned_fields_and_resumes_only_with_it() {
     assert_ne!(result.status.code(), Some(0));
     assert!(stderr.contains("/base/memory/half_width"), "{stderr}");
 }
+
+#[test]
+fn the_help_texts_name_what_each_command_accepts() {
+    // `export` lists every built-in kind, the shipped tuned ones included.
+    let help = String::from_utf8(culdesac(&["export", "--help"]).stdout).unwrap();
+    for kind in culdesac::nav::ControllerKind::ALL {
+        assert!(
+            help.contains(kind.as_str()),
+            "export --help omits {}",
+            kind.as_str()
+        );
+    }
+    // `run` with neither a file nor --builtin names both.
+    let out = culdesac(&["run"]);
+    assert_eq!(out.status.code(), Some(2));
+    let error = String::from_utf8(out.stderr).unwrap();
+    assert!(error.contains("<SCENARIO|--builtin <BUILTIN>>"), "{error}");
+    // `run` with both is refused.
+    let out = culdesac(&["run", "x.json", "--builtin", "u"]);
+    assert_eq!(out.status.code(), Some(2));
+    // `import`'s text-form example is as large as its first line says.
+    let help = String::from_utf8(culdesac(&["import", "--help"]).stdout).unwrap();
+    let example: Vec<&str> = help
+        .lines()
+        .skip_while(|l| l.trim() != "8 5 0.5")
+        .skip(1)
+        .take_while(|l| l.trim().starts_with('#'))
+        .collect();
+    assert_eq!(example.len(), 5, "{help}");
+    assert!(
+        example.iter().all(|row| row.trim().len() == 8),
+        "{example:?}"
+    );
+}
+
+#[test]
+fn serve_on_a_port_in_use_fails_before_it_says_anything_about_running() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let listen = taken.local_addr().unwrap().to_string();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("culdesac.db");
+    let out = culdesac(&[
+        "serve",
+        "--listen",
+        &listen,
+        "--database",
+        db.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let error = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        error.contains(&format!("cannot listen on {listen}")),
+        "{error}"
+    );
+    assert!(!error.contains("running open"), "{error}");
+}
+
+#[test]
+fn the_defaults_the_readme_documents_are_the_ones_serve_uses() {
+    // (flag, the README's words, the default `serve --help` must show)
+    let documented = [
+        (
+            "--body-read-timeout-ms",
+            "does not arrive within 30 s is a 408",
+            30_000u64,
+        ),
+        (
+            "--header-read-timeout-ms",
+            "`--header-read-timeout-ms` (10 000)",
+            10_000,
+        ),
+        ("--idle-timeout-ms", "`--idle-timeout-ms` (60 000)", 60_000),
+        ("--max-connections", "`--max-connections` (1024)", 1024),
+        (
+            "--max-connections-per-address",
+            "`--max-connections-per-address` (256)",
+            256,
+        ),
+        ("--quota-active-jobs", "`--quota-active-jobs` | 32 |", 32),
+        (
+            "--quota-steps-per-day",
+            "`--quota-steps-per-day` | 100 000 000 |",
+            100_000_000,
+        ),
+        (
+            "--quota-stored-bytes",
+            "`--quota-stored-bytes` | 5 GiB |",
+            5 << 30,
+        ),
+        (
+            "--quota-steps-per-episode",
+            "`--quota-steps-per-episode` | 1 000 000 |",
+            1_000_000,
+        ),
+        (
+            "--quota-evaluations-per-job",
+            "`--quota-evaluations-per-job` | 500 000 |",
+            500_000,
+        ),
+    ];
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let help = String::from_utf8(culdesac(&["serve", "--help"]).stdout).unwrap();
+    for (flag, words, default) in documented {
+        assert!(
+            readme.contains(words),
+            "the README no longer says {words:?}"
+        );
+        // The flag's line, then its description up to the next flag.
+        let at = help
+            .find(&format!("{flag} <"))
+            .unwrap_or_else(|| panic!("serve --help has no {flag}"));
+        let entry = &help[at..];
+        let entry = &entry[..entry[2..].find("\n      --").map_or(entry.len(), |n| n + 2)];
+        assert!(
+            entry.contains(&format!("[default: {default}]")),
+            "{flag}: {entry}"
+        );
+    }
+}

@@ -59,8 +59,11 @@ def main() -> None:
     assert result["outcome"] == "reached_goal", result  # deterministic: seed 1 in the U
     episode = get(f"/v1/episodes/{result['episode_id']}")
     assert episode["status"] == "completed", episode
+    # What the session was opened with: its name, and the default sensing
+    # range (the robot's sonar range, 5 m for the P3-DX).
     assert episode["controller"] == {"kind": "external", "name": "wall-follower",
-                                     "params": episode["controller"]["params"]}
+                                     "params": {"name": "wall-follower", "sensing_range": 5.0}}, \
+        episode["controller"]
     assert episode["outcome"] == result["outcome"]
     print(f"wall follower: {result['outcome']} in {result['steps']} steps "
           f"(episode {result['episode_id']})")

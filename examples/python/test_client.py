@@ -49,9 +49,8 @@ def test_bad_input_is_a_problem_with_a_pointer():
     try:
         client.create_episode(scenario_id="snail", controller={"kind": "genetic_fuzzy", "params": {"fuzzy": {"speed_hihg": 1}}})
     except ApiError as e:
-        assert e.status in (400, 422), e
-        text = str(e.problem)
-        assert "speed_hihg" in text, e.problem
+        assert e.status == 422, e
+        assert e.problem["errors"][0]["pointer"] == "/controller/params/fuzzy/speed_hihg", e.problem
     else:
         raise AssertionError("a typo was accepted")
 

@@ -32,6 +32,12 @@ use crate::validation::{FieldError, ValidationErrors};
 /// commands fits many times over); larger closes the socket with 1009.
 pub const MAX_WS_MESSAGE: usize = 64 * 1024;
 
+/// The largest message the WebSocket layer reads at all: up to it, one over
+/// [`MAX_WS_MESSAGE`] is read and answered with a 1009 close frame; beyond
+/// it the frame is refused before it is read and the connection dropped
+/// (no close frame can follow a frame cut off mid-way).
+const MAX_WS_READ: usize = 16 * MAX_WS_MESSAGE;
+
 /// WebSocket close code: the session ended elsewhere (deleted, expired, or
 /// stored by another request) or was not open.
 pub const CLOSE_ENDED: u16 = 4000;
@@ -676,7 +682,7 @@ async fn session_ws(
     }
     let guard = Attached(Arc::clone(&entry));
     Ok(upgrade
-        .max_message_size(MAX_WS_MESSAGE)
+        .max_message_size(MAX_WS_READ)
         .on_upgrade(move |socket| async move {
             serve_socket(state, id, guard, socket).await;
         }))
@@ -777,6 +783,11 @@ async fn serve_socket(state: AppState, id: String, attached: Attached, mut socke
                 break;
             }
             Ok(None | Some(Err(_))) => break,
+            Ok(Some(Ok(Message::Text(text)))) if text.len() > MAX_WS_MESSAGE => {
+                let why = format!("a message over {} KiB", MAX_WS_MESSAGE / 1024);
+                close(&mut socket, 1009, why).await;
+                break;
+            }
             Ok(Some(Ok(Message::Text(text)))) => text,
             Ok(Some(Ok(Message::Binary(_)))) => {
                 let e = ApiError::bad_request("binary messages are not understood; send JSON text");

@@ -15,8 +15,9 @@ use super::print_line;
 #[derive(Debug, Args)]
 pub struct ExportArgs {
     /// A built-in controller kind (genetic_fuzzy, pure_fuzzy, heading_only, binary_grades,
-    /// zhu_yang, bug2, bug1, xu_tso) for its defaults, or a controller file: what
-    /// `culdesac tune --out` writes, or the body of `GET /v1/controllers/{id}`
+    /// zhu_yang, bug2, bug1, xu_tso, genetic_fuzzy_tuned, genetic_fuzzy_tuned_ray1) for its
+    /// parameters, or a controller file: what `culdesac tune --out` writes, or the body of
+    /// `GET /v1/controllers/{id}`
     controller: String,
     /// The file format: fll is fuzzylite's FLL (fuzzylite, pyfuzzylite, jfuzzylite)
     #[arg(long, value_enum, default_value_t = Format::Fll)]

@@ -25,7 +25,8 @@ read from beside it). Without --format the format is detected from the content.
 The text form: a first line `W H cell_m` (width and height in cells, cell side in
 metres), then H rows of W cells, the top row first (the first row is the map's top
 edge, y = H × cell_m; the lower-left corner is at 0,0): `.` free, `#` occupied,
-`?` unknown (imported as occupied; kept as unknown in a --known map). Example (examples/maps/room.txt):
+`?` unknown (imported as occupied; kept as unknown in a --known map). An 8 × 5 example
+(examples/maps/room.txt is a 16 × 10 room in the same form):
   8 5 0.5
   ########
   #......#

@@ -12,9 +12,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Debug, Args)]
+// One world, from a file or built in: without either, clap's error names
+// both (`<SCENARIO|--builtin <BUILTIN>>`).
+#[command(group(clap::ArgGroup::new("world").required(true).args(["scenario", "builtin"])))]
 pub struct RunArgs {
     /// Scenario JSON file (the service's scenario shape).
-    #[arg(required_unless_present = "builtin", conflicts_with = "builtin")]
     scenario: Option<PathBuf>,
     /// Run a built-in world instead: open, corner, u, loop, recursive-u, snail, dead-end,
     /// convex-concave, long-wall, or a generated cul-de-sac trap-N (N from 0 to 9999).

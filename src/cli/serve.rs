@@ -45,7 +45,8 @@ pub struct ServeArgs {
     comparison_queue: u64,
     /// How long a request body may take to arrive, milliseconds (408 after),
     /// 100 to 59 999: less than the 60 s handler timeout.
-    #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS", default_value_t = 30_000,
+    #[arg(long, env = "CULDESAC_BODY_READ_TIMEOUT_MS",
+          default_value_t = culdesac::config::DEFAULT_BODY_READ_TIMEOUT.as_millis() as u64,
           value_parser = clap::value_parser!(u64).range(100..60_000))]
     body_read_timeout_ms: u64,
     /// Serve requests without an API key: when no key exists, also on a
@@ -102,13 +103,15 @@ pub struct ServeArgs {
     /// accept, or from its first byte after an idle keep-alive wait, to its
     /// end. The connection is closed after it (silent and header-dribbling
     /// clients hold a connection at most this long).
-    #[arg(long, env = "CULDESAC_HEADER_READ_TIMEOUT_MS", default_value_t = 10_000,
+    #[arg(long, env = "CULDESAC_HEADER_READ_TIMEOUT_MS",
+          default_value_t = culdesac::config::DEFAULT_HEADER_READ_TIMEOUT.as_millis() as u64,
           value_parser = clap::value_parser!(u64).range(1..))]
     header_read_timeout_ms: u64,
     /// How long a keep-alive connection may wait for its next request after
     /// its last response, milliseconds; closed after. Requests in flight
     /// (SSE streams too) are never cut.
-    #[arg(long, env = "CULDESAC_IDLE_TIMEOUT_MS", default_value_t = 60_000,
+    #[arg(long, env = "CULDESAC_IDLE_TIMEOUT_MS",
+          default_value_t = culdesac::config::DEFAULT_IDLE_TIMEOUT.as_millis() as u64,
           value_parser = clap::value_parser!(u64).range(1..))]
     idle_timeout_ms: u64,
     /// Connections served at once; at the cap the server stops accepting
@@ -230,7 +233,8 @@ pub struct RunArgs {
     pub comparison_workers: usize,
     /// Job lease, milliseconds: a killed process's jobs are resumed by
     /// another this long after it died (use the same value in every process).
-    #[arg(long, env = "CULDESAC_LEASE_MS", default_value_t = 15_000)]
+    #[arg(long, env = "CULDESAC_LEASE_MS",
+          default_value_t = culdesac::config::DEFAULT_LEASE.as_millis() as u64)]
     pub lease_ms: u64,
     /// Work chunks (pieces of any process's tuning generations and
     /// comparisons) evaluated at once (default: tuning threads ÷ chunk

@@ -1,9 +1,10 @@
 //! Plans with answers worked out by hand.
 
 use super::*;
-use crate::geometry::{Point, Pose};
+use crate::geometry::{Point, Pose, point_segment_distance};
 use crate::robot::SONAR_COUNT;
 use crate::scenario::{Scenario, ScenarioSpec};
+use crate::world::Primitive;
 
 fn scenario(json: &str) -> Scenario {
     serde_json::from_str::<ScenarioSpec>(json)
@@ -16,16 +17,50 @@ fn length(path: &[Point]) -> f64 {
     path.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
 }
 
-/// The least costmap distance along a path (sampled every 2 cm).
-fn least_distance(map: &Costmap, path: &[Point]) -> f64 {
+/// The least distance between two segments: 0 if they cross, else the
+/// least of each end's distance to the other segment.
+fn segment_distance(p: Point, q: Point, a: Point, b: Point) -> f64 {
+    if crate::geometry::segments_intersect(p, q, a, b) {
+        return 0.0;
+    }
+    [
+        point_segment_distance(p, a, b),
+        point_segment_distance(q, a, b),
+        point_segment_distance(a, p, q),
+        point_segment_distance(b, p, q),
+    ]
+    .into_iter()
+    .fold(f64::INFINITY, f64::min)
+}
+
+/// The least distance from the whole path (every point of every segment,
+/// not samples) to the world's walls and discs, by geometry: not with the
+/// planner's own costmap, whose cells would share its errors.
+fn clearance_along(world: &crate::world::World, path: &[Point]) -> f64 {
     let mut least = f64::INFINITY;
     for w in path.windows(2) {
-        let n = ((w[1] - w[0]).norm() / 0.02).ceil().max(1.0) as usize;
-        for k in 0..=n {
-            least = least.min(map.distance_at(w[0] + (w[1] - w[0]) * (k as f64 / n as f64)));
+        for primitive in world.primitives() {
+            let d = match primitive {
+                Primitive::Segment(s) => segment_distance(w[0], w[1], s.a, s.b),
+                Primitive::Circle(c, ball) => {
+                    (point_segment_distance(*c, w[0], w[1]) - ball.radius).max(0.0)
+                }
+            };
+            least = least.min(d);
         }
     }
     least
+}
+
+/// The least distance from the path's segments to the points `echoes`.
+fn clearance_from(echoes: &[Point], path: &[Point]) -> f64 {
+    path.windows(2)
+        .flat_map(|w| {
+            echoes
+                .iter()
+                .map(move |&e| point_segment_distance(e, w[0], w[1]))
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 fn first_plan(s: &Scenario, params: &GlobalParams) -> (Planner, Vec<Point>) {
@@ -66,14 +101,14 @@ fn an_l_is_two_legs_that_keep_the_clearance_at_the_inner_corner() {
             "start":{"x":0,"y":0,"theta":0},"goal":{"x":4,"y":4}}"#,
     );
     let params = GlobalParams::default();
-    let (planner, path) = first_plan(&s, &params);
+    let (_, path) = first_plan(&s, &params);
     let l = length(&path);
     // Through the corner's clearance disc: between the two legs cut at the
     // corner (|(0,0)→(3.4+r,0.6−r)| + …) and the centre-line staircase 8 m.
     assert!(l > 7.0 && l < 8.0, "{l} {path:?}");
     // Not a staircase: a handful of vertices.
     assert!(path.len() <= 6, "{path:?}");
-    let least = least_distance(planner.costmap(), &path);
+    let least = clearance_along(&s.world, &path);
     let r = s.robot.body_radius;
     assert!(least >= r, "{least}");
     // The inner corner is passed at about body + clearance (0.38 m), not at the body radius.
@@ -92,14 +127,17 @@ fn a_u_trap_is_gone_around() {
     // |(0,0)→(1.38,1)| + 2 + |(1.38,3)→(0,5)| ≈ 1.70 + 2 + 2.43 = 6.13 m,
     // less where the clearance is traded for length (the soft cost).
     let s = crate::builtin::builtin("u").unwrap().build().unwrap();
-    let (planner, path) = first_plan(&s, &GlobalParams::default());
+    let (_, path) = first_plan(&s, &GlobalParams::default());
     let l = length(&path);
     assert!(l > 5.8 && l < 6.5, "{l} {path:?}");
-    assert!(least_distance(planner.costmap(), &path) >= s.robot.body_radius);
-    // It never enters the U (0.9 < y < 3 with |x| < 0.8).
+    let least = clearance_along(&s.world, &path);
+    assert!(least >= s.robot.body_radius, "{least} {path:?}");
+    // It never enters the U: no segment of it crosses the mouth's line
+    // (y = 1 between the arms) or the bottom wall.
+    let mouth = (Point::new(-1.0, 1.0), Point::new(1.0, 1.0));
     assert!(
-        path.iter()
-            .all(|p| !(p.x.abs() < 0.8 && p.y > 0.9 && p.y < 3.0)),
+        path.windows(2)
+            .all(|w| !crate::geometry::segments_intersect(w[0], w[1], mouth.0, mouth.1)),
         "{path:?}"
     );
 }
@@ -197,9 +235,21 @@ fn an_echo_on_the_path_blocks_it_and_the_replan_goes_around_the_echo() {
         .collect();
     assert!(!ahead.is_empty());
     assert!(length(&path) > 4.0, "{path:?}");
-    assert!(
-        least_distance(planner.costmap(), &path[path.len() - ahead.len()..]) >= s.robot.body_radius
-    );
+    // The echoes, placed as the sonars saw them: each mount, 0.25 m along its heading.
+    let echoes: Vec<Point> = [3, 4]
+        .iter()
+        .map(|&i| {
+            let m = s.robot.sonars[i];
+            let (sin, cos) = pose.theta.sin_cos();
+            let along = pose.theta + m.heading;
+            Point::new(
+                pose.x + cos * m.x - sin * m.y + 0.25 * along.cos(),
+                pose.y + sin * m.x + cos * m.y + 0.25 * along.sin(),
+            )
+        })
+        .collect();
+    let least = clearance_from(&echoes, &path[path.len() - ahead.len()..]);
+    assert!(least >= s.robot.body_radius, "{least} {echoes:?} {path:?}");
     // Within the replan interval, the same echoes again change nothing.
     let again = planner.step(3.1, pose, &ranges);
     assert!(again.event.is_none());
@@ -254,4 +304,41 @@ fn out_of_range_parameters_name_their_field() {
         serde_json::from_str::<PlannerSpec>(r#"{"kind":"none"}"#).unwrap(),
         PlannerSpec::None
     );
+}
+
+#[test]
+fn a_huge_map_is_coarsened_to_at_most_max_cells_and_a_small_one_keeps_its_resolution() {
+    let world = |json: &str| {
+        serde_json::from_str::<crate::world::WorldSpec>(json)
+            .unwrap()
+            .build()
+            .unwrap()
+    };
+    // 5 km × 3 km at 5 cm would be 6·10⁹ cells.
+    let huge = world(r#"{"obstacles":[{"type":"segment","from":[0,0],"to":[5000,3000]}]}"#);
+    let map = Costmap::new(
+        &huge,
+        0.23,
+        0.15,
+        0.05,
+        Point::new(-1.0, 0.0),
+        Point::new(5001.0, 3000.0),
+    );
+    let (w, h) = map.size();
+    assert!(w * h <= MAX_CELLS, "{w} × {h}");
+    assert!(
+        w * h > MAX_CELLS / 4,
+        "not coarser than it must be: {w} × {h}"
+    );
+    assert!(map.cell() > 0.05);
+    let small = world(r#"{"obstacles":[{"type":"segment","from":[0,0],"to":[5,3]}]}"#);
+    let map = Costmap::new(
+        &small,
+        0.23,
+        0.15,
+        0.05,
+        Point::new(-1.0, 0.0),
+        Point::new(6.0, 3.0),
+    );
+    assert_eq!(map.cell(), 0.05);
 }

@@ -262,27 +262,54 @@ mod tests {
     }
 
     #[test]
-    fn a_penalised_fitness_is_the_plain_one_less_the_mean_penalty() {
-        let scenario = crate::builtin::builtin("u").unwrap().build().unwrap();
+    fn the_fitness_is_the_mean_over_scenarios_and_seeds_of_each_score_less_its_penalty() {
+        // 2 scenarios × 2 seeds, each score and penalty worked out from the
+        // module docs' formulas (not with `episode_score` or `penalty`).
+        let scenarios: Vec<Scenario> = ["u", "corner"]
+            .iter()
+            .map(|n| crate::builtin::builtin(n).unwrap().build().unwrap())
+            .collect();
+        let seeds = vec![1, 2];
         let params = NavigatorParams::default();
-        let plain = NavigationFitness::new(vec![scenario.clone()], vec![1], 15_000, params);
         let nc = NearContact {
             clearance: 0.2,
             weight: 300.0,
         };
-        let penalised = NavigationFitness::new(vec![scenario.clone()], vec![1], 15_000, params)
-            .with_near_contact(Some(nc));
-        let mut controller = GeneticFuzzy::new(params);
-        let report = crate::sim::run_planned_episode(
-            &scenario,
-            &mut controller,
-            &crate::plan::PlannerSpec::None,
-            1,
-            15_000,
-            &mut (),
-        );
-        let expected = plain.score_params(&params) - nc.penalty(report.metrics.min_clearance_m);
-        assert!(nc.penalty(report.metrics.min_clearance_m) > 0.0);
-        assert_eq!(penalised.score_params(&params), expected);
+        let (mut scores, mut penalties) = (Vec::new(), Vec::new());
+        for scenario in &scenarios {
+            for &seed in &seeds {
+                let report = crate::sim::run_planned_episode(
+                    scenario,
+                    &mut GeneticFuzzy::new(params),
+                    &crate::plan::PlannerSpec::None,
+                    seed,
+                    15_000,
+                    &mut (),
+                );
+                let m = &report.metrics;
+                assert_eq!(
+                    report.outcome,
+                    Some(Outcome::ReachedGoal),
+                    "{:?}",
+                    scenario.name
+                );
+                let cost = m.time_s / 10.0 + m.path_length_m + m.total_turn_rad / 2.0;
+                assert!(cost < 900.0, "the cap is not reached: {cost}");
+                scores.push(1000.0 - cost);
+                let touched = 1.0 - m.min_clearance_m.max(0.0) / 0.2;
+                penalties.push(300.0 * touched.max(0.0));
+            }
+        }
+        assert!(scores[0] != scores[2], "the two scenarios score apart");
+        assert!(penalties.iter().any(|&p| p > 0.0), "{penalties:?}");
+        let plain = NavigationFitness::new(scenarios.clone(), seeds.clone(), 15_000, params);
+        let penalised =
+            NavigationFitness::new(scenarios, seeds, 15_000, params).with_near_contact(Some(nc));
+        let mean = |v: Vec<f64>| v.iter().sum::<f64>() / 4.0;
+        let expected_plain = mean(scores.clone());
+        let expected = mean(scores.iter().zip(&penalties).map(|(s, p)| s - p).collect());
+        assert!((plain.score_params(&params) - expected_plain).abs() < 1e-9);
+        assert!((penalised.score_params(&params) - expected).abs() < 1e-9);
+        assert_eq!(plain.episodes_per_evaluation(), 4);
     }
 }

@@ -210,7 +210,8 @@ async fn a_5000_sample_trajectory_served_gzip_is_at_most_a_fifth_and_decompresse
 
 #[tokio::test]
 async fn sse_is_never_compressed_and_follows_a_running_episode_live() {
-    let app = spawn_app().await;
+    // No worker until the stream is open: every event it carries is live.
+    let app = spawn_app_without_workers().await;
     let id = app
         .submit_episode(json!({"scenario_id": "snail", "seed": 5, "max_steps": 6000}))
         .await;
@@ -223,7 +224,10 @@ async fn sse_is_never_compressed_and_follows_a_running_episode_live() {
         .await
         .unwrap();
     assert_eq!(response.headers().get("content-encoding"), None);
+    assert_queued(&app, &format!("/v1/episodes/{id}")).await;
+    let workers = app.start_workers().await;
     let live = SseReader::new(response).collect().await;
+    stop_workers(workers).await;
     assert_eq!(live.last().unwrap().event, "end");
     let stored: Value = app
         .get(&format!("/v1/episodes/{id}/trajectory"))

@@ -57,6 +57,21 @@ pub async fn spawn_app_with_http(limits: Limits, http: HttpConfig) -> TestApp {
     }
 }
 
+/// A service that runs no job itself (no workers of any kind), on its own
+/// SQLite file: what is submitted stays queued until [`TestApp::start_workers`].
+/// A stream opened before then can only be followed live: no sample, no
+/// generation exists yet to be replayed.
+pub async fn spawn_app_without_workers() -> TestApp {
+    spawn_app_with(Limits {
+        episode_workers: 0,
+        tuning_workers: 0,
+        comparison_workers: 0,
+        chunk_workers: 0,
+        ..test_limits()
+    })
+    .await
+}
+
 /// A running service on the SQLite file at `database` (which the caller
 /// owns: a small filesystem, a file from an earlier run).
 pub async fn spawn_app_on_file(database: &std::path::Path, limits: Limits) -> TestApp {
@@ -103,6 +118,15 @@ impl TestApp {
     /// The service's SQLite file.
     pub fn database(&self) -> std::path::PathBuf {
         self._dir.path().join("culdesac.db")
+    }
+
+    /// A worker process (`culdesac worker`, in this process) on the service's
+    /// SQLite file, with the test limits; stop it with [`stop_workers`].
+    pub async fn start_workers(&self) -> culdesac::app::WorkerProcess {
+        let database = culdesac::store::Database::Sqlite(self.database());
+        culdesac::app::WorkerProcess::start(&database, &test_limits(), None)
+            .await
+            .expect("the workers start")
     }
 
     /// The service's PostgreSQL database, if it runs on one.
@@ -332,4 +356,15 @@ pub async fn all_pages(app: &TestApp, path: &str, limit: u32) -> Vec<Value> {
         }
     }
     panic!("{path} never reached its last page");
+}
+
+/// Stops a worker process started by [`TestApp::start_workers`].
+pub async fn stop_workers(workers: culdesac::app::WorkerProcess) {
+    workers.shutdown_token().cancel();
+    workers.wait().await.expect("the workers stop");
+}
+
+/// Asserts the job at `path` is still queued: nothing of it can be stored yet.
+pub async fn assert_queued(app: &TestApp, path: &str) {
+    assert_eq!(app.get_json(path).await["status"], "queued", "{path}");
 }

@@ -733,3 +733,55 @@ async fn a_session_is_stored_on_postgresql_too() {
     );
     app.stop().await;
 }
+
+/// docs/SESSIONS.md: a message over 64 KiB closes the socket with 1009,
+/// and the session stays open (a new WebSocket carries on where it was).
+#[tokio::test]
+async fn a_message_over_64_kib_closes_the_websocket_with_1009_and_the_session_stays_open() {
+    let app = spawn_app().await;
+    let view = open(
+        &app,
+        json!({"scenario_id": "u", "seed": 5, "max_steps": 300}),
+    )
+    .await;
+    let id = view["id"].as_str().unwrap().to_owned();
+    let mut socket = connect(&app, &id).await;
+    let answer = ask(&mut socket, json!({"v": 0.2, "omega": 0.0})).await;
+    assert_eq!(answer["observation"]["step"], 1);
+    // 64 KiB exactly is within the limit (JSON padded with spaces) ...
+    let command = json!({"v": 0.2, "omega": 0.0}).to_string();
+    let at_limit = format!("{command}{}", " ".repeat(64 * 1024 - command.len()));
+    socket.send(Message::Text(at_limit.into())).await.unwrap();
+    assert_eq!(next_json(&mut socket).await["observation"]["step"], 2);
+    // ... one byte more is not.
+    let over = format!("{command}{}", " ".repeat(64 * 1024 - command.len() + 1));
+    socket.send(Message::Text(over.into())).await.unwrap();
+    let (code, _) = close_frame(&mut socket).await;
+    assert_eq!(code, CloseCode::Size);
+    // The server detaches the closed socket as it drops it: until then a
+    // new one is 409.
+    let url = format!(
+        "{}/v1/sessions/{id}/ws",
+        app.base.replace("http://", "ws://")
+    );
+    let mut again = None;
+    for _ in 0..200 {
+        match tokio_tungstenite::connect_async(&url).await {
+            Ok((socket, _)) => {
+                again = Some(socket);
+                break;
+            }
+            Err(tokio_tungstenite::tungstenite::Error::Http(r)) if r.status() == 409 => {
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+            Err(e) => panic!("reconnecting: {e}"),
+        }
+    }
+    let mut again = again.expect("the session takes a new WebSocket");
+    let answer = ask(&mut again, json!({"v": 0.2, "omega": 0.0})).await;
+    assert_eq!(
+        answer["observation"]["step"], 3,
+        "the session kept its state"
+    );
+    app.stop().await;
+}

@@ -69,14 +69,17 @@ async fn json_ndjson_and_sse_carry_the_same_samples() {
 
 #[tokio::test]
 async fn an_sse_stream_opened_before_the_episode_runs_follows_it_live_to_its_end_event() {
-    let app = spawn_app().await;
+    // No worker until the stream is open: every event it carries is live.
+    let app = spawn_app_without_workers().await;
     let id = app
         .submit_episode(json!({"scenario_id": "snail", "seed": 5, "max_steps": 6000}))
         .await;
     let path = format!("/v1/episodes/{id}/trajectory");
-    let live = SseReader::new(get_with_accept(&app, &path, "text/event-stream").await)
-        .collect()
-        .await;
+    let stream = get_with_accept(&app, &path, "text/event-stream").await;
+    assert_queued(&app, &format!("/v1/episodes/{id}")).await;
+    let workers = app.start_workers().await;
+    let live = SseReader::new(stream).collect().await;
+    stop_workers(workers).await;
     assert_eq!(live.last().unwrap().event, "end");
     let episode = app.get_json(&format!("/v1/episodes/{id}")).await;
     assert_eq!(episode["status"], "completed");

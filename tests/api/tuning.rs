@@ -58,9 +58,14 @@ async fn a_tuning_job_completes_with_a_controller_that_can_drive_an_episode() {
 
 #[tokio::test]
 async fn the_events_stream_follows_live_generations_and_replays_them_in_the_same_order() {
-    let app = spawn_app().await;
+    // No worker until the stream is open: every generation it carries is live.
+    let app = spawn_app_without_workers().await;
     let id = submit(&app, &small_tuning(3)).await;
-    let live = events(&app, &id).await;
+    let stream = app.get(&format!("/v1/tuning-jobs/{id}/events")).await;
+    assert_queued(&app, &format!("/v1/tuning-jobs/{id}")).await;
+    let workers = app.start_workers().await;
+    let live = SseReader::new(stream).collect().await;
+    stop_workers(workers).await;
     let replay = events(&app, &id).await;
     assert_eq!(live, replay);
     let (last, generations) = live.split_last().unwrap();

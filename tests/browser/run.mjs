@@ -5,11 +5,13 @@
 
 import { chromium } from 'playwright-core';
 import { createRequire } from 'node:module';
-import { mkdirSync } from 'node:fs';
+import { mkdirSync, readFileSync } from 'node:fs';
 import path from 'node:path';
+import { fileURLToPath } from 'node:url';
 import assert from 'node:assert/strict';
 
 const require = createRequire(import.meta.url);
+const ROOT = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../..');
 const AXE = require.resolve('axe-core');
 const [base, out] = process.argv.slice(2);
 if (!base || !out) { console.error('usage: node run.mjs URL OUTDIR'); process.exit(2); }
@@ -254,6 +256,15 @@ test('a map file through the import endpoint becomes the editor world', async ()
   ]);
   await page.locator('#drop-note', { hasText: 'room.yaml (ros)' }).waitFor();
   assert.deepEqual((await page.evaluate(() => window.culdesacEditor.spec.world)).grid.rows, rows);
+  // A start in a wall (the corner of examples/maps/room.txt) moves to the nearest place where the
+  // robot fits, and the page says so; a goal already free stays.
+  await fill(page, '#start-x', 0); await fill(page, '#start-y', 0);
+  await fill(page, '#goal-x', 6.5); await fill(page, '#goal-y', 2.5);
+  const room = readFileSync(path.join(ROOT, 'examples/maps/room.txt'));
+  await page.locator('#new-file').setInputFiles({ name: 'room.txt', mimeType: 'text/plain', buffer: room });
+  await page.locator('#drop-note', { hasText: 'Moved the start to (1.25, 1.25): the nearest places on the map where the robot fits.' }).waitFor();
+  const moved = await page.evaluate(() => window.culdesacEditor.spec);
+  assert.deepEqual([moved.start.x, moved.start.y, moved.goal.x, moved.goal.y], [1.25, 1.25, 6.5, 2.5]);
   await page.done();
 });
 
@@ -358,6 +369,10 @@ test('a small tuning job: generations appear live, then the controller runs', as
   await page.waitForURL(/\/ui\/new\?controller=/);
   await page.waitForFunction(() => window.culdesacEditor?.spec);
   assert.equal(await page.getByTestId('controller').inputValue(), job.controller_id);
+  // Labelled by the random end of its id (a UUIDv7 starts with its timestamp) and its job's.
+  const { kind } = await api('GET', `/v1/controllers/${job.controller_id}`);
+  const label = await page.getByTestId('controller').evaluate((s) => s.selectedOptions[0].textContent);
+  assert.equal(label, `${kind} · …${job.controller_id.slice(-6)} (tuning job …${tuned.slice(-6)})`);
   await page.done();
 });
 

@@ -2,6 +2,7 @@
 // depth, API key) and the notice line. Pages live in their own modules.
 
 import { apiKey, setApiKey, onUnauthorized, getJson, ApiError, notice } from './api.js';
+import { navigate, onNavigate } from './nav.js';
 import { showEpisodes } from './episodes.js';
 import { showPlayer } from './player.js';
 import { showNew } from './new.js';
@@ -56,12 +57,7 @@ async function route() {
   }
 }
 
-/** Client-side navigation to a /ui/ URL. */
-export function navigate(href, { replace = false } = {}) {
-  if (replace) history.replaceState(null, '', href); else history.pushState(null, '', href);
-  route();
-  if (!replace) $('main').focus({ preventScroll: true });
-}
+onNavigate(route);
 
 document.addEventListener('click', (event) => {
   const a = event.target.closest('a[href]');
@@ -113,6 +109,7 @@ async function refreshHeader() {
 
 let needKeyShown = false;
 onUnauthorized(() => {
+  $('key').placeholder = 'cds_… (needed here)';
   if (!needKeyShown) {
     needKeyShown = true;
     notice(apiKey()

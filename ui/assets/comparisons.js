@@ -4,8 +4,8 @@
 // A comparison has no event stream: the page polls it once a second until it ends.
 
 import { getJson, request, ApiError, notice, describe } from './api.js';
-import { navigate } from './app.js';
-import { FINISHED, cell, short, showFieldErrors, fillScenarios } from './forms.js';
+import { navigate } from './nav.js';
+import { FINISHED, cell, short, showFieldErrors, fillScenarios, controllerLabel } from './forms.js';
 
 const $ = (id) => document.getElementById(id);
 
@@ -34,7 +34,7 @@ export function showComparisonList() {
     $('comparison-controllers').replaceChildren(...items.map((c, i) => {
       const id = `comparison-controller-${i}`;
       const label = document.createElement('label'); label.htmlFor = id;
-      label.textContent = c.source === 'builtin' ? c.kind : `${c.kind} · ${c.id.slice(0, 8)} (tuned)`;
+      label.textContent = controllerLabel(c);
       const box = document.createElement('input'); box.type = 'checkbox'; box.id = id; box.value = c.id;
       box.checked = ['genetic_fuzzy', 'pure_fuzzy'].includes(c.id);
       const li = document.createElement('li'); li.append(box, label);

@@ -2,16 +2,9 @@
 // The cursor is in the page's URL, so every page is a shareable link.
 
 import { getJson, notice, describe } from './api.js';
+import { cell, short, episodeControllerLabel } from './forms.js';
 
 const $ = (id) => document.getElementById(id);
-
-function cell(row, text, className) {
-  const td = document.createElement('td');
-  if (className) td.className = className;
-  td.textContent = text;
-  row.append(td);
-  return td;
-}
 
 function when(rfc3339) {
   const d = new Date(rfc3339);
@@ -33,13 +26,13 @@ export function showEpisodes(url) {
       const tr = document.createElement('tr');
       const link = document.createElement('a');
       link.href = `/ui/episodes/${encodeURIComponent(e.id)}`;
-      link.textContent = `${e.id.slice(0, 8)}…${e.id.slice(-4)}`;
+      link.textContent = short(e.id);
       link.setAttribute('aria-label', `Play episode ${e.id}`);
       const first = document.createElement('td');
       first.append(link);
       tr.append(first);
       cell(tr, e.outcome ?? '—');
-      cell(tr, e.controller?.kind ?? '—');
+      cell(tr, episodeControllerLabel(e.controller));
       cell(tr, e.scenario_name ?? e.scenario_id ?? '(inline)');
       cell(tr, e.metrics ? `${e.metrics.time_s.toFixed(1)} s` : '—', 'num');
       cell(tr, e.status);

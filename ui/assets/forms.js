@@ -7,6 +7,28 @@ import { getJson, fieldFor } from './api.js';
 export const FINISHED = new Set(['completed', 'failed', 'cancelled']);
 export const short = (id) => `${id.slice(0, 8)}…${id.slice(-4)}`;
 
+// A UUIDv7 begins with its timestamp, so two made the same minute share their first characters;
+// its last ones are random. Labels end with those.
+export const tail = (id) => `…${id.slice(-6)}`;
+
+/** A scenario as a picker shows it: a built-in world by name, a stored one by name and id tail. */
+export function scenarioLabel(s) {
+  return s.source === 'builtin' ? (s.name || s.id) : `${s.name || '(unnamed)'} · ${tail(s.id)}`;
+}
+
+/** A controller as a picker shows it: a built-in by kind, a tuned one by kind, id tail and job. */
+export function controllerLabel(c) {
+  if (c.source === 'builtin') return c.kind;
+  const job = c.source?.tuning_job;
+  return `${c.kind} · ${tail(c.id)}${job ? ` (tuning job ${tail(job)})` : ''}`;
+}
+
+/** An episode's controller: an external one (a session's) by the name its client gave. */
+export function episodeControllerLabel(controller) {
+  if (!controller) return '—';
+  return controller.kind === 'external' && controller.name ? `${controller.name} (external)` : controller.kind;
+}
+
 export function cell(row, text, className) {
   const td = document.createElement('td');
   if (className) td.className = className;
@@ -60,7 +82,7 @@ export async function fillScenarios(select, signal, chosen = ['u']) {
   }
   select.replaceChildren(...items.map((s) => {
     const o = document.createElement('option');
-    o.value = s.id; o.textContent = s.source === 'builtin' ? s.id : `${s.name || '(unnamed)'} · ${s.id.slice(0, 8)}`;
+    o.value = s.id; o.textContent = s.source === 'builtin' ? s.id : scenarioLabel(s);
     o.selected = chosen.includes(s.id);
     return o;
   }));

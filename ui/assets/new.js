@@ -6,7 +6,9 @@
 
 import { getJson, request, ApiError, notice, describe, fieldFor } from './api.js';
 import { Editor } from './editor.js';
-import { navigate } from './app.js';
+import { scenarioLabel, controllerLabel } from './forms.js';
+import { navigate } from './nav.js';
+import { readGrid, nearestFree } from './maps.js';
 
 const $ = (id) => document.getElementById(id);
 const DEG = Math.PI / 180;
@@ -298,9 +300,20 @@ export function showNew(url) {
       const txt = list.find((f) => f !== main && ext(f) === 'txt');
       if (txt) body.barn_map = await readFile(txt);
     }
+    const moved = [];
     if (!['json'].includes(ext(main))) { // a map without problems: this page's start and goal
       body.start = { x: spec.start.x, y: spec.start.y, theta: spec.start.theta };
       body.goal = { x: spec.goal.x, y: spec.goal.y };
+      // In a wall (or off the map), each moves to the nearest place where the robot fits.
+      const grid = ['yaml', 'yml'].includes(ext(main)) ? null : readGrid(body.content);
+      const clearance = (spec.robot?.body_radius ?? 0.23) + 0.05;
+      for (const [what, point] of grid ? [['start', body.start], ['goal', body.goal]] : []) {
+        const free = nearestFree(grid, point.x, point.y, clearance);
+        if (free && (free[0] !== point.x || free[1] !== point.y)) {
+          [point.x, point.y] = free;
+          moved.push(`the ${what} to (${free[0]}, ${free[1]})`);
+        }
+      }
     }
     try {
       const r = await request('/v1/scenarios/import', { method: 'POST', signal, headers: { 'content-type': 'application/json' }, body: JSON.stringify(body) });
@@ -310,6 +323,7 @@ export function showNew(url) {
         return;
       }
       load(result.scenarios[0], `${main.name} (${result.format})`);
+      if (moved.length) $('drop-note').textContent += ` Moved ${moved.join(' and ')}: the nearest places on the map where the robot fits.`;
     } catch (error) {
       if (error instanceof ApiError && error.problem) {
         const errs = error.problem.errors?.map((e) => `${e.pointer ?? ''} ${e.detail}`).join('; ');
@@ -348,12 +362,12 @@ export function showNew(url) {
     const src = $('new-source');
     src.replaceChildren(
       group('Built-in worlds', scenarios.filter((s) => s.source === 'builtin').map((s) => option(s.id, s.name || s.id))),
-      group('Stored scenarios', scenarios.filter((s) => s.source !== 'builtin').map((s) => option(s.id, `${s.name || '(unnamed)'} · ${s.id.slice(0, 8)}`))),
+      group('Stored scenarios', scenarios.filter((s) => s.source !== 'builtin').map((s) => option(s.id, scenarioLabel(s)))),
     );
     const ctl = $('new-controller');
     ctl.replaceChildren(
       group('Built-in kinds (default parameters)', controllers.filter((c) => c.source === 'builtin').map((c) => option(c.id, c.kind))),
-      group('Tuned controllers', controllers.filter((c) => c.source !== 'builtin').map((c) => option(c.id, `${c.kind} · ${c.id.slice(0, 8)} (tuning ${c.source.tuning_job.slice(0, 8)})`))),
+      group('Tuned controllers', controllers.filter((c) => c.source !== 'builtin').map((c) => option(c.id, controllerLabel(c)))),
     );
     if (wantController) {
       if (![...ctl.options].some((o) => o.value === wantController)) ctl.append(option(wantController, wantController));

@@ -5,6 +5,7 @@
 import { getJson, ndjson, sse, ApiError, notice, describe } from './api.js';
 import { Track, WorldView, worldFromScenario, PALETTE, PLANNER_STATES } from './world.js';
 import { TimePlot } from './plots.js';
+import { episodeControllerLabel } from './forms.js';
 
 const $ = (id) => document.getElementById(id);
 const FIELDS = 't,x,y,theta,v,omega,ranges,grades,mode,delta,turn_sum,waypoint,planner,plan';
@@ -81,7 +82,7 @@ export function showPlayer(id, url) {
     st.episode = e;
     $('edit-copy').href = `/ui/new?episode=${encodeURIComponent(e.id)}&controller=${encodeURIComponent(e.controller_id ?? e.controller.kind)}`;
     const scenario = e.scenario_name ?? e.scenario_id ?? 'inline scenario';
-    $('player-title').textContent = `${scenario} · ${e.controller.kind}`;
+    $('player-title').textContent = `${scenario} · ${episodeControllerLabel(e.controller)}`;
     $('player-sub').textContent = `episode ${e.id} · seed ${e.seed} · ${e.status}${e.stored_every > 1 ? ` · every ${e.stored_every}th sample stored` : ''}`;
     $('outcome').textContent = e.outcome ?? (e.status === 'failed' ? 'failed' : '—');
     $('status').textContent = e.error ? `${e.status}: ${e.error}` : e.status;

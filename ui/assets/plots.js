@@ -78,7 +78,7 @@ export class TimePlot {
     for (let s = 0; s <= this.end + 1e-9; s += step) {
       const x = this.left + (s / this.end) * W;
       g.beginPath(); g.moveTo(x, top); g.lineTo(x, top + H); g.stroke();
-      g.fillText(`${s.toFixed(step < 1 ? 1 : 0)} s`, Math.min(x, c.width - 14 * d), top + H + 2 * d);
+      g.fillText(`${s.toFixed(stepDecimals(step))} s`, Math.min(x, c.width - 14 * d), top + H + 2 * d);
     }
     this.series.forEach((s, j) => {
       g.strokeStyle = s.colour; g.lineWidth = 1.5 * d; g.beginPath();
@@ -111,7 +111,13 @@ export class TimePlot {
   }
 }
 
-function niceStep(raw) {
+/** The smallest of 1, 2, 5 × 10^k at least `raw`: the step between an axis's ticks. */
+export function niceStep(raw) {
   const k = 10 ** Math.floor(Math.log10(Math.max(raw, 1e-6)));
   return [1, 2, 5, 10].map((m) => m * k).find((s) => s >= raw) || k;
+}
+
+/** The decimals that tell ticks `step` apart (0.02 → 2, 5 → 0). */
+export function stepDecimals(step) {
+  return Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
 }

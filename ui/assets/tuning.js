@@ -5,8 +5,9 @@
 
 import { getJson, request, sse, ApiError, notice, describe } from './api.js';
 import { FINISHED, cell, link, short, showFieldErrors, fillScenarios } from './forms.js';
-import { navigate } from './app.js';
+import { navigate } from './nav.js';
 import { PALETTE } from './world.js';
+import { niceStep, stepDecimals } from './plots.js';
 
 const $ = (id) => document.getElementById(id);
 const num = (v) => (v === '' || v == null ? undefined : Number(v));
@@ -80,15 +81,18 @@ class GenerationChart {
     const Y = (v) => B - ((B - T) * (v - lo)) / (hi - lo);
     const YD = (v) => B - ((B - T) * v) / 0.5;
     g.strokeStyle = '#ddd'; g.lineWidth = d; g.font = `${11 * d}px system-ui, sans-serif`; g.fillStyle = '#333';
-    for (let k = 0; k <= 4; k += 1) {
-      const v = lo + ((hi - lo) * k) / 4; const y = Y(v);
+    // Fitness ticks at round numbers (1, 2 or 5 × 10^k apart) inside the range.
+    const step = niceStep((hi - lo) / 4);
+    for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-9; v += step) {
+      const y = Y(v);
       g.beginPath(); g.moveTo(L, y); g.lineTo(R, y); g.stroke();
-      g.textAlign = 'right'; g.fillText(v.toFixed(2), L - 4 * d, y + 4 * d);
-      g.textAlign = 'left'; g.fillText((0.125 * k).toFixed(2), R + 4 * d, YD(0.125 * k) + 4 * d);
+      g.textAlign = 'right'; g.fillText(v.toFixed(stepDecimals(step)), L - 4 * d, y + 4 * d);
     }
+    g.textAlign = 'left';
+    for (let k = 0; k <= 5; k += 1) g.fillText((0.1 * k).toFixed(1), R + 4 * d, YD(0.1 * k) + 4 * d);
     g.textAlign = 'center';
-    const step = Math.max(1, Math.ceil(this.total / 10));
-    for (let i = 0; i < this.total; i += step) g.fillText(String(i), X(i), B + 16 * d);
+    const every = Math.max(1, Math.ceil(this.total / 10));
+    for (let i = 0; i < this.total; i += every) g.fillText(String(i), X(i), B + 16 * d);
     g.textAlign = 'left'; g.fillText('fitness', 4 * d, T - 8 * d);
     g.textAlign = 'right'; g.fillText('diversity', c.width - 4 * d, T - 8 * d); g.textAlign = 'left';
     const series = [

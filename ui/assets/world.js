@@ -233,9 +233,14 @@ export class WorldView {
     const k = 10 ** Math.floor(Math.log10(span));
     const len = [5, 2, 1].map((m) => m * k).find((l) => l <= span) || k;
     const bx = 10 * this.dpr; const by = L.height - 10 * this.dpr;
+    // On a white card, so it reads over a wall as well as over the floor.
+    g.font = `${11 * this.dpr}px system-ui, sans-serif`;
+    const cardW = len * this.scale + 10 * this.dpr + g.measureText(`${len} m`).width;
+    g.fillStyle = 'rgba(255,255,255,0.9)';
+    g.fillRect(bx - 5 * this.dpr, by - 14 * this.dpr, cardW + 8 * this.dpr, 18 * this.dpr);
     g.strokeStyle = '#222'; g.lineWidth = 1.5 * this.dpr;
     g.beginPath(); g.moveTo(bx, by - 4 * this.dpr); g.lineTo(bx, by); g.lineTo(bx + len * this.scale, by); g.lineTo(bx + len * this.scale, by - 4 * this.dpr); g.stroke();
-    g.fillStyle = '#222'; g.font = `${11 * this.dpr}px system-ui, sans-serif`;
+    g.fillStyle = '#222';
     g.fillText(`${len} m`, bx + len * this.scale + 4 * this.dpr, by);
   }
 
