@@ -279,20 +279,26 @@ async fn close_frame(socket: &mut Socket) -> (CloseCode, String) {
     }
 }
 
-#[tokio::test]
-async fn a_websocket_session_answers_in_lock_step_and_closes_with_1000_at_the_end() {
-    let app = spawn_app().await;
+/// A session on `u` (seed 5, 300 steps) with a WebSocket attached, after
+/// one command answered with one observation.
+async fn a_stepped_socket(app: &crate::helpers::TestApp) -> (String, Socket) {
     let view = open(
-        &app,
+        app,
         json!({"scenario_id": "u", "seed": 5, "max_steps": 300}),
     )
     .await;
     let id = view["id"].as_str().unwrap().to_owned();
-    let mut socket = connect(&app, &id).await;
-
-    // One command → one observation.
+    let mut socket = connect(app, &id).await;
     let answer = ask(&mut socket, json!({"v": 0.2, "omega": 0.0})).await;
     assert_eq!(answer["observation"]["step"], 1);
+    (id, socket)
+}
+
+#[tokio::test]
+async fn a_websocket_session_answers_in_lock_step_and_closes_with_1000_at_the_end() {
+    let app = spawn_app().await;
+    // One command → one observation.
+    let (id, mut socket) = a_stepped_socket(&app).await;
     // A second WebSocket on the same session is refused.
     let url = format!(
         "{}/v1/sessions/{id}/ws",
@@ -739,15 +745,7 @@ async fn a_session_is_stored_on_postgresql_too() {
 #[tokio::test]
 async fn a_message_over_64_kib_closes_the_websocket_with_1009_and_the_session_stays_open() {
     let app = spawn_app().await;
-    let view = open(
-        &app,
-        json!({"scenario_id": "u", "seed": 5, "max_steps": 300}),
-    )
-    .await;
-    let id = view["id"].as_str().unwrap().to_owned();
-    let mut socket = connect(&app, &id).await;
-    let answer = ask(&mut socket, json!({"v": 0.2, "omega": 0.0})).await;
-    assert_eq!(answer["observation"]["step"], 1);
+    let (id, mut socket) = a_stepped_socket(&app).await;
     // 64 KiB exactly is within the limit (JSON padded with spaces) ...
     let command = json!({"v": 0.2, "omega": 0.0}).to_string();
     let at_limit = format!("{command}{}", " ".repeat(64 * 1024 - command.len()));

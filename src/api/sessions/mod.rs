@@ -3,12 +3,13 @@
 //! back, over plain HTTP (`step`, `steps`) or a WebSocket (`ws`); the
 //! session runs the same stepper, limits, noise and detectors as a built-in
 //! controller (`crate::sessions`), and when it ends it is stored as an
-//! episode. The message schema of the WebSocket is in `docs/SESSIONS.md`.
+//! episode. Here: the HTTP resources and the stepping both transports
+//! share; `ws.rs` the WebSocket protocol (its messages are in
+//! `docs/SESSIONS.md`); `table.rs` the table of stored episodes that puts a
+//! session's beside the built-ins'.
 
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
 
-use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
@@ -16,6 +17,9 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
+
+mod table;
+mod ws;
 
 use super::AppState;
 use super::auth::Caller;
@@ -27,24 +31,6 @@ use crate::sessions::{
 };
 use crate::sim::{DEFAULT_MAX_STEPS, Outcome};
 use crate::validation::{FieldError, ValidationErrors};
-
-/// The largest WebSocket message a client may send (a full batch of
-/// commands fits many times over); larger closes the socket with 1009.
-pub const MAX_WS_MESSAGE: usize = 64 * 1024;
-
-/// The largest message the WebSocket layer reads at all: up to it, one over
-/// [`MAX_WS_MESSAGE`] is read and answered with a 1009 close frame; beyond
-/// it the frame is refused before it is read and the connection dropped
-/// (no close frame can follow a frame cut off mid-way).
-const MAX_WS_READ: usize = 16 * MAX_WS_MESSAGE;
-
-/// WebSocket close code: the session ended elsewhere (deleted, expired, or
-/// stored by another request) or was not open.
-pub const CLOSE_ENDED: u16 = 4000;
-/// WebSocket close code: no message for the idle period; the session expired.
-pub const CLOSE_IDLE: u16 = 4001;
-/// WebSocket close code: storing the session failed (a server error).
-pub const CLOSE_STORE_FAILED: u16 = 4500;
 
 /// A request to open a session. Give `scenario` or `scenario_id`.
 #[derive(Debug, Clone, Deserialize, ToSchema)]
@@ -168,9 +154,9 @@ pub(super) fn router() -> OpenApiRouter<AppState> {
         .routes(routes!(get_session, delete_session))
         .routes(routes!(step_session))
         .routes(routes!(batch_session))
-        .routes(routes!(session_ws))
+        .routes(routes!(ws::session_ws))
         .routes(routes!(episode_commands))
-        .routes(routes!(episode_table))
+        .routes(routes!(table::episode_table))
 }
 
 fn invalid(pointer: &str, message: impl Into<String>) -> ApiError {
@@ -641,381 +627,4 @@ async fn episode_commands(
     let commands = crate::sessions::decode_commands(&bytes, count)
         .ok_or_else(|| ApiError::internal(format!("episode {id}: unreadable commands")))?;
     Ok(Json(RecordedCommands { commands }))
-}
-
-/// The session's WebSocket: JSON text messages in lock step, one answer per
-/// message (`docs/SESSIONS.md` has the schema). A client message is a
-/// command `{"v", "omega"}` or a batch `{"commands": [...]}`; the answer is
-/// `{"observation", "episode_id"?}`, `{"observations", "episode_id"?}` or
-/// `{"error": problem}` (the session stays usable after an error). Close
-/// codes: 1000 the episode ended (the reason names the episode), 1001 the
-/// server is stopping, 1003 a binary frame, 1009 a message over 64 KiB,
-/// 4000 the session ended elsewhere, 4001 no message for the idle period
-/// (the session expired), 4500 storing the episode failed. One WebSocket
-/// per session at a time (409).
-#[utoipa::path(
-    get, path = "/v1/sessions/{id}/ws", tag = "sessions",
-    params(("id" = String, Path, description = "Session id")),
-    responses(
-        (status = 101, description = "Switching to the WebSocket protocol (see docs/SESSIONS.md for the messages)"),
-        (status = 400, description = "Not a WebSocket upgrade request", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "The session has ended, or another WebSocket is attached", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-async fn session_ws(
-    State(state): State<AppState>,
-    caller: Caller,
-    Path(id): Path<String>,
-    upgrade: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
-) -> Result<Response, ApiError> {
-    let entry = open_of(&state, &caller, &id)?;
-    let upgrade = upgrade.map_err(|e| {
-        ApiError::bad_request(format!(
-            "GET /v1/sessions/{{id}}/ws needs a WebSocket upgrade: {e}"
-        ))
-    })?;
-    if entry.attached.swap(true, Ordering::AcqRel) {
-        return Err(ApiError::conflict(format!(
-            "session {id} already has a WebSocket attached; close it first"
-        )));
-    }
-    let guard = Attached(Arc::clone(&entry));
-    Ok(upgrade
-        .max_message_size(MAX_WS_READ)
-        .on_upgrade(move |socket| async move {
-            serve_socket(state, id, guard, socket).await;
-        }))
-}
-
-/// Detaches the WebSocket when dropped.
-struct Attached(Arc<OpenSession>);
-
-impl Drop for Attached {
-    fn drop(&mut self) {
-        self.0.attached.store(false, Ordering::Release);
-    }
-}
-
-/// A WebSocket error message: `{"error": problem}`.
-#[derive(Serialize)]
-struct ErrorMessage {
-    error: Problem,
-}
-
-fn error_message(error: &ApiError, instance: &str) -> String {
-    let mut problem = error.problem();
-    problem.instance = Some(instance.to_owned());
-    serde_json::to_string(&ErrorMessage { error: problem }).unwrap_or_default()
-}
-
-async fn close(socket: &mut WebSocket, code: u16, reason: String) {
-    // A reason is at most 123 bytes.
-    let mut reason = reason;
-    while reason.len() > 123 {
-        reason.pop();
-    }
-    let _ = socket
-        .send(Message::Close(Some(CloseFrame {
-            code,
-            reason: reason.into(),
-        })))
-        .await;
-}
-
-/// What one client message was.
-enum Request {
-    One(Command),
-    Many(Batch),
-}
-
-fn parse_message(text: &str, max_batch: usize) -> Result<Request, ApiError> {
-    let value: serde_json::Value = serde_json::from_str(text)
-        .map_err(|e| ApiError::bad_request(format!("the message is not JSON: {e}")))?;
-    if value.get("commands").is_some() {
-        let batch: Batch = crate::validation::from_json_value(value).map_err(ApiError::invalid)?;
-        batch.validate(max_batch).map_err(ApiError::invalid)?;
-        Ok(Request::Many(batch))
-    } else {
-        let command: Command =
-            crate::validation::from_json_value(value).map_err(ApiError::invalid)?;
-        command.validate("").map_err(ApiError::invalid)?;
-        Ok(Request::One(command))
-    }
-}
-
-async fn serve_socket(state: AppState, id: String, attached: Attached, mut socket: WebSocket) {
-    let entry = Arc::clone(&attached.0);
-    let limits = state.sessions.limits().clone();
-    let instance = format!("/v1/sessions/{id}/ws");
-    loop {
-        let received = tokio::select! {
-            r = tokio::time::timeout(limits.idle, socket.recv()) => r,
-            () = state.shutdown.cancelled() => {
-                close(&mut socket, 1001, "the server is stopping".into()).await;
-                break;
-            }
-        };
-        let text = match received {
-            Err(_idle) => {
-                let why = format!(
-                    "the session expired: no command for {} s",
-                    limits.idle.as_secs_f64()
-                );
-                let stored = {
-                    let mut session = entry.session.lock().await;
-                    crate::sessions::end(
-                        &state.sessions,
-                        &state.store,
-                        &entry,
-                        &mut session,
-                        Some(&why),
-                    )
-                    .await
-                };
-                let reason = match (stored, state.sessions.get(&id)) {
-                    (_, Some(Entry::Ended { episode_id, .. })) => {
-                        format!("idle; expired as episode {episode_id}")
-                    }
-                    _ => "idle; the session expired".to_owned(),
-                };
-                close(&mut socket, CLOSE_IDLE, reason).await;
-                break;
-            }
-            Ok(None | Some(Err(_))) => break,
-            Ok(Some(Ok(Message::Text(text)))) if text.len() > MAX_WS_MESSAGE => {
-                let why = format!("a message over {} KiB", MAX_WS_MESSAGE / 1024);
-                close(&mut socket, 1009, why).await;
-                break;
-            }
-            Ok(Some(Ok(Message::Text(text)))) => text,
-            Ok(Some(Ok(Message::Binary(_)))) => {
-                let e = ApiError::bad_request("binary messages are not understood; send JSON text");
-                let _ = socket
-                    .send(Message::Text(error_message(&e, &instance).into()))
-                    .await;
-                close(
-                    &mut socket,
-                    1003,
-                    "binary messages are not understood".into(),
-                )
-                .await;
-                break;
-            }
-            Ok(Some(Ok(Message::Close(_)))) => break,
-            Ok(Some(Ok(_))) => continue, // ping, pong
-        };
-        let request = match parse_message(text.as_str(), limits.max_batch) {
-            Ok(r) => r,
-            Err(e) => {
-                if socket
-                    .send(Message::Text(error_message(&e, &instance).into()))
-                    .await
-                    .is_err()
-                {
-                    break;
-                }
-                continue;
-            }
-        };
-        let commands = match &request {
-            Request::One(c) => std::slice::from_ref(c),
-            Request::Many(b) => b.commands.as_slice(),
-        };
-        let (observations, episode_id) = match run(&state, &entry, &id, commands).await {
-            Ok(done) => done,
-            Err(e) => {
-                let _ = socket
-                    .send(Message::Text(error_message(&e, &instance).into()))
-                    .await;
-                if e.status() == StatusCode::CONFLICT || e.status() == StatusCode::NOT_FOUND {
-                    close(&mut socket, CLOSE_ENDED, "the session has ended".into()).await;
-                } else {
-                    close(
-                        &mut socket,
-                        CLOSE_STORE_FAILED,
-                        "storing the episode failed".into(),
-                    )
-                    .await;
-                }
-                break;
-            }
-        };
-        let over = observations.last().and_then(|o| o.outcome);
-        let answer = match request {
-            Request::One(_) => serde_json::to_string(&StepAnswer {
-                observation: observations
-                    .into_iter()
-                    .next_back()
-                    .expect("one observation"),
-                episode_id: episode_id.clone(),
-            }),
-            Request::Many(_) => serde_json::to_string(&BatchAnswer {
-                observations,
-                episode_id: episode_id.clone(),
-            }),
-        }
-        .unwrap_or_default();
-        if socket.send(Message::Text(answer.into())).await.is_err() {
-            break;
-        }
-        if let Some(outcome) = over {
-            let reason = match &episode_id {
-                Some(e) => format!("{}; episode {e}", outcome.as_str()),
-                None => outcome.as_str().to_owned(),
-            };
-            close(&mut socket, 1000, reason).await;
-            break;
-        }
-    }
-    drop(attached);
-}
-
-/// A table of stored episodes.
-#[derive(Debug, Clone, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct TableRequest {
-    /// 1 to 2000 distinct ids of completed episodes (built-in or external).
-    #[schema(min_items = 1, max_items = 2000)]
-    pub episode_ids: Vec<String>,
-}
-
-/// The table.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct EpisodeTable {
-    /// One row per (controller, scenario), in the order they first appear
-    /// among the ids; the columns of a comparison's `results`.
-    pub rows: Vec<crate::compare::ComparisonRow>,
-    /// The rows as Markdown (a per-controller summary, then one line per row).
-    pub markdown: String,
-}
-
-/// The largest table.
-const MAX_TABLE_EPISODES: usize = 2000;
-
-/// Tabulate stored episodes beside each other: external controllers'
-/// (sessions) and built-ins' alike.
-///
-/// Groups the episodes by controller — `external:<name>` for a session's,
-/// the `controller_id` or the kind for a built-in's — and by scenario (the
-/// same scenario document; labelled by its `scenario_id`, else its name,
-/// else `inline`), and aggregates each group exactly as a comparison's cells
-/// (success rate, failures by outcome, means over the successful runs, path
-/// efficiency against the shortest path, smallest clearance, mean score).
-/// To put your controller beside the navigator: run the navigator with
-/// `POST /v1/comparisons` or `POST /v1/episodes` on the same scenarios and
-/// seeds as your sessions, then table all of their episodes. Only completed
-/// episodes (422 for others, at their pointer); 1–2000 ids.
-#[utoipa::path(
-    post, path = "/v1/episode-tables", tag = "episodes",
-    request_body = TableRequest,
-    responses(
-        (status = 200, description = "The table", body = EpisodeTable),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "An unknown episode id", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over 8 MiB", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "No ids, too many, a repeated id, or an episode not completed", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-async fn episode_table(
-    State(state): State<AppState>,
-    caller: Caller,
-    Json(request): Json<TableRequest>,
-) -> Result<Json<EpisodeTable>, ApiError> {
-    let ids = &request.episode_ids;
-    if ids.is_empty() || ids.len() > MAX_TABLE_EPISODES {
-        return Err(invalid(
-            "/episode_ids",
-            format!(
-                "give 1 to {MAX_TABLE_EPISODES} episode ids, got {}",
-                ids.len()
-            ),
-        ));
-    }
-    let mut seen = std::collections::HashSet::new();
-    // (controller label, scenario document) → cell index.
-    let mut index: std::collections::HashMap<(String, String), usize> = Default::default();
-    let mut cells: Vec<(String, String, ScenarioSpec, Vec<crate::sim::EpisodeReport>)> = Vec::new();
-    for (i, id) in ids.iter().enumerate() {
-        let pointer = format!("/episode_ids/{i}");
-        if !seen.insert(id.as_str()) {
-            return Err(invalid(&pointer, format!("episode {id} is listed twice")));
-        }
-        let job = match super::episodes::find_job(&state, &caller, id).await {
-            Ok(job) => job,
-            Err(e) if e.status() == StatusCode::NOT_FOUND => {
-                return Err(ApiError::unknown_reference("episode", id, &pointer));
-            }
-            Err(e) => return Err(e),
-        };
-        if job.status != crate::store::JobStatus::Completed {
-            return Err(invalid(
-                &pointer,
-                format!(
-                    "episode {id} is {}: only completed episodes enter a table",
-                    job.status.as_str()
-                ),
-            ));
-        }
-        let payload: crate::jobs::EpisodePayload = serde_json::from_value(job.payload.clone())
-            .map_err(|e| ApiError::internal(format!("episode {id} payload: {e}")))?;
-        let result: crate::jobs::EpisodeResult = job
-            .result
-            .clone()
-            .map(serde_json::from_value)
-            .transpose()
-            .map_err(|e| ApiError::internal(format!("episode {id} result: {e}")))?
-            .ok_or_else(|| ApiError::internal(format!("episode {id} has no result")))?;
-        let controller = match payload.controller.kind {
-            crate::nav::ControllerKind::External => format!(
-                "external:{}",
-                payload.controller.external_name().unwrap_or("external")
-            ),
-            kind => payload
-                .controller_id
-                .clone()
-                .unwrap_or_else(|| kind.as_str().to_owned()),
-        };
-        let document = serde_json::to_string(&payload.scenario).map_err(ApiError::internal)?;
-        let label = payload
-            .scenario_id
-            .clone()
-            .or_else(|| payload.scenario.name.clone())
-            .unwrap_or_else(|| "inline".to_owned());
-        let report = crate::sim::EpisodeReport {
-            outcome: result.outcome,
-            metrics: result.metrics,
-        };
-        let at = *index
-            .entry((controller.clone(), document))
-            .or_insert_with(|| {
-                cells.push((controller, label, payload.scenario.clone(), Vec::new()));
-                cells.len() - 1
-            });
-        cells[at].3.push(report);
-    }
-    // Shortest paths are A* searches: off the async threads.
-    let rows = tokio::task::spawn_blocking(move || -> Result<Vec<_>, String> {
-        let built: Vec<crate::scenario::Scenario> = cells
-            .iter()
-            .map(|(_, _, spec, _)| spec.build().map_err(|e| e.to_string()))
-            .collect::<Result<_, _>>()?;
-        let table: Vec<(
-            String,
-            String,
-            &crate::scenario::Scenario,
-            Vec<crate::sim::EpisodeReport>,
-        )> = cells
-            .into_iter()
-            .zip(&built)
-            .map(|((c, l, _, runs), s)| (c, l, s, runs))
-            .collect();
-        Ok(crate::compare::table(&table))
-    })
-    .await
-    .map_err(ApiError::internal)?
-    .map_err(ApiError::internal)?;
-    let markdown = crate::compare::markdown(&rows);
-    Ok(Json(EpisodeTable { rows, markdown }))
 }
