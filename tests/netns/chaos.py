@@ -18,9 +18,9 @@ every fault meets running episodes) are worked on, in this order:
 Then it checks that every accepted job completed exactly once:
 
 - all 202 jobs `completed`, none `failed`, none left (`culdesac_jobs`);
-- each job ran once more for each worker fault that took it (the jobs the
-  victim held by the database, read just after the fault), and no more: the
-  database's restarts and the API's cost no job an attempt;
+- no job ran more than once plus once for each worker fault whose victim
+  held it (read from the database just after the fault): the database's
+  restarts and the API's cost no job an attempt;
 - no result written twice: one trajectory per episode, its chunks gapless
   (one row per sequence number, as many as its samples need), one tuned
   controller for the tuning job, one generation event per generation;
@@ -114,12 +114,15 @@ def held_by(database, proc):
 
 
 def jobs_held(database, proc):
-    """The ids of the jobs `proc` holds by the database. Read just after `proc` was killed or cut
-    off, these are the jobs that lose an attempt to it: nobody else can hold them until their
-    lease runs out, and `proc` can renew none."""
+    """{job id: its attempts} of the jobs `proc` holds by the database. Read just after `proc` was
+    killed or cut off, these are the jobs it can lose: nobody else can hold them until their lease
+    runs out, and `proc` can renew none. A job is taken from it if a later attempt claims it; one
+    whose lease no reaper took before `proc` came back (a cut shorter than a lease plus the reapers'
+    wait) stays `proc`'s, which is allowed: the reaper, not the clock, takes a lease away."""
     owner = owner_of(proc)
-    rows = psql(database, f"SELECT id FROM jobs WHERE status = 'running' AND lease_owner LIKE '{owner}-%'")
-    return [line for line in rows.splitlines() if line]
+    rows = psql(database, "SELECT id || ' ' || attempts FROM jobs WHERE status = 'running' "
+                f"AND lease_owner LIKE '{owner}-%'")
+    return {job: int(n) for job, n in (line.split() for line in rows.splitlines() if line)}
 
 
 def holding(database, proc):
@@ -300,13 +303,16 @@ def chaos(args):
         assert events == want, f"the tuning job has generation events {events!r}, expected {want!r}"
 
         attempts = {j["id"]: j["attempts"] for j in jobs}
-        lost = killed_held + cut_held
-        # Only the two worker faults cost attempts: each job ran once, plus
-        # once for each fault that took it from its worker. The PostgreSQL
-        # restarts and the API's restart cost none.
-        unexplained = {i: (a, 1 + lost.count(i)) for i, a in attempts.items() if a != 1 + lost.count(i)}
-        assert not unexplained, (f"{len(unexplained)} jobs ran a number of times the worker faults do not "
-                                 f"explain (attempts, expected): {dict(list(unexplained.items())[:5])}")
+        # Only the two worker faults cost attempts: a job ran once, plus at
+        # most once for each worker fault whose victim held it. The
+        # PostgreSQL restarts and the API's restart cost none.
+        held = [killed_held, cut_held]
+        unexplained = {i: (a, 1 + sum(i in h for h in held)) for i, a in attempts.items()
+                       if a > 1 + sum(i in h for h in held)}
+        assert not unexplained, (f"{len(unexplained)} jobs ran more times than the worker faults explain "
+                                 f"(attempts, at most): {dict(list(unexplained.items())[:5])}")
+        taken = [{i for i, a in h.items() if attempts[i] > a} for h in held]
+        kept = sum(len(h) - len(t) for h, t in zip(held, taken))
         rerun = sum(1 for a in attempts.values() if a > 1)
         reasons = {}
         metrics_of = [Api(f"http://{procs[n].addr}").metrics() for n in ("w1", "w2")] + [counts]
@@ -319,7 +325,8 @@ def chaos(args):
             f"{len(jobs)} completed, 0 failed, 0 written twice; 5 faults (PostgreSQL away "
             f"{' s and '.join(f'{t:.1f}' for t in db_away)} s; w1 SIGKILLed; w2 cut off {cut:.1f} s; "
             f"the API SIGKILLed); {rerun} jobs ran more than once (at most {max(attempts.values())} "
-            f"attempts: tuning {attempts[tuning['id']]}, comparison {attempts[comparison['id']]}); "
+            f"attempts: tuning {attempts[tuning['id']]}, comparison {attempts[comparison['id']]}; "
+            f"the victims held {len(killed_held)} and {len(cut_held)} jobs, {kept} kept their lease); "
             f"{reclaimed:.0f} work chunks reclaimed; retries counted by the live processes: "
             f"{dict(sorted(reasons.items()))} (not counting the processes SIGKILLed)")
         results = ([episode_result(api, j) for j in jobs[:len(episodes)]],
@@ -338,7 +345,7 @@ def chaos(args):
         log_text = procs["w2"].log_text().splitlines()
         ended = ("lease lost", "stayed away past the retry budget", "stopped without writing")
         silent, unstarted = [], []
-        for job_id in cut_held:
+        for job_id in taken[1]:
             lines = [line for line in log_text if job_id in line]
             if not lines:
                 unstarted.append(job_id)
@@ -347,8 +354,9 @@ def chaos(args):
         assert not silent, f"w2 lost jobs {silent} to its cut, yet logged nothing of how they ended there"
         assert not unstarted or any("claim failed" in line for line in log_text), \
             f"w2 held jobs {unstarted} by the database but never started them, and no claim failed"
-        log(f"  w2 after its cut: it held {len(cut_held)} jobs by the database ({len(unstarted)} of them "
-            f"claimed in a commit whose answer the cut lost); each ended there without a write")
+        log(f"  w2 after its cut: {len(taken[1])} of the {len(cut_held)} jobs it held were taken over "
+            f"({len(unstarted)} of them claimed in a commit whose answer the cut lost); each ended there "
+            "without a write")
         return results
     except Exception:
         for name, p in procs.items():
