@@ -333,12 +333,8 @@ async fn keep_chunk(
             },
         }
         let sent = tokio::time::Instant::now();
-        // At most a lease, as a job's heartbeat (`keeper::heartbeat`).
         let beat = worker.store.heartbeat_chunk(&key, &token, worker.lease);
-        match tokio::time::timeout(worker.lease, beat)
-            .await
-            .unwrap_or_else(|_| Err(retry::timed_out()))
-        {
+        match retry::heartbeat_within(worker.lease, beat).await {
             Ok(true) => lease.renewed(sent),
             Ok(false) => {
                 stop.store(true, Ordering::Release);

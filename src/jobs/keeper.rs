@@ -16,7 +16,7 @@ use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
 
 use super::Hub;
-use super::retry::LeaseClock;
+use super::retry::{LeaseClock, heartbeat_within};
 use crate::store::{LeaseStatus, LeaseToken, Store};
 
 /// Why a job stopped before finishing.
@@ -141,7 +141,7 @@ impl LeaseKeeper {
                     },
                 }
                 let sent = tokio::time::Instant::now();
-                match heartbeat(&store, &id, &token, lease).await {
+                match heartbeat_within(lease, store.heartbeat(&id, &token, lease, None)).await {
                     Ok(LeaseStatus::Held { cancel_requested }) => {
                         flags.lease.renewed(sent);
                         if cancel_requested {
@@ -179,22 +179,6 @@ impl Drop for LeaseKeeper {
     }
 }
 
-/// One heartbeat, given at most a lease: one that takes longer is moot (the
-/// lease may have been taken meanwhile), and one stuck on a connection whose
-/// packets go nowhere (a cut link) would otherwise wait for TCP's timeout,
-/// many minutes, and hold up every heartbeat after it, so that the worker
-/// would not hear that its lease was taken once the link is back.
-async fn heartbeat(
-    store: &Store,
-    id: &str,
-    token: &LeaseToken,
-    lease: Duration,
-) -> Result<LeaseStatus, crate::store::StoreError> {
-    tokio::time::timeout(lease, store.heartbeat(id, token, lease, None))
-        .await
-        .unwrap_or_else(|_| Err(super::retry::timed_out()))
-}
-
 /// The next cancel announcement, or never once the channel is closed.
 pub(super) async fn next_cancel(
     cancels: &mut Option<broadcast::Receiver<Arc<str>>>,
@@ -215,7 +199,7 @@ async fn shutdown_heartbeats(
 ) {
     loop {
         let sent = tokio::time::Instant::now();
-        match heartbeat(store, id, token, lease).await {
+        match heartbeat_within(lease, store.heartbeat(id, token, lease, None)).await {
             Ok(LeaseStatus::Held { .. }) => flags.lease.renewed(sent),
             Err(_) => {}
             Ok(LeaseStatus::Lost) => return,

@@ -189,9 +189,24 @@ where
     }
 }
 
+/// A heartbeat (a job's or a work chunk's), given at most `lease`: one that
+/// takes longer is moot (the lease may have been taken meanwhile), and one
+/// stuck on a connection whose packets go nowhere (a cut link) would
+/// otherwise wait for TCP's timeout, many minutes, and hold up every
+/// heartbeat after it, so that the worker would not hear that its lease was
+/// taken once the link is back.
+pub(super) async fn heartbeat_within<T>(
+    lease: Duration,
+    beat: impl Future<Output = Result<T, StoreError>>,
+) -> Result<T, StoreError> {
+    tokio::time::timeout(lease, beat)
+        .await
+        .unwrap_or_else(|_| Err(timed_out()))
+}
+
 /// A try that outlived its bound ([`TRY_TIMEOUT`], a heartbeat's lease), as
 /// the error of a lost connection.
-pub(super) fn timed_out() -> StoreError {
+fn timed_out() -> StoreError {
     StoreError::connection_lost(
         std::io::ErrorKind::TimedOut,
         "no answer from the database within the try timeout",

@@ -106,11 +106,9 @@ def owner_of(proc):
 
 def held_by(database, proc):
     """What `proc` (a worker) holds now, by the database: its running jobs and work chunks."""
-    owner = owner_of(proc)
-    jobs = psql(database, f"SELECT count(*) FROM jobs WHERE status = 'running' AND lease_owner LIKE '{owner}-%'")
     chunks = psql(database, "SELECT count(*) FROM work_chunks WHERE status = 'running' "
-                  f"AND lease_owner LIKE '{owner}-%'")
-    return int(jobs), int(chunks)
+                  f"AND lease_owner LIKE '{owner_of(proc)}-%'")
+    return len(jobs_held(database, proc)), int(chunks)
 
 
 def jobs_held(database, proc):
